@@ -1,0 +1,42 @@
+# Safe-Night Studio. `make studio` and `make test` work on a fresh machine.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.setup-stamp
+TORCH   := torch==2.13.0
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: setup studio test lint typecheck pytest bench clean
+
+setup: $(STAMP)
+
+# Re-run only when the project's dependencies change; torch's CPU build goes in first so that
+# the open `torch>=2.4` range in pyproject never pulls a multi-GB CUDA build.
+$(STAMP): pyproject.toml scripts/setup_system.sh
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	@$(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/pip install -q $(TORCH)
+	$(BIN)/pip install -q -e ".[test]"
+	@bash scripts/setup_system.sh
+	@touch $(STAMP)
+
+studio: setup
+	$(BIN)/safenight studio
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck: setup
+	$(BIN)/mypy studio recorder policy
+
+pytest: setup
+	$(BIN)/pytest
+
+test: lint typecheck pytest
+
+bench: setup
+	$(BIN)/safenight bench sim --json
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# System packages the tests need. Idempotent: does nothing when they are already present.
+# Mesa's EGL (software rendering for MuJoCo, MUJOCO_GL=egl) is needed on a bare machine.
+set -euo pipefail
+need=()
+ldconfig -p 2>/dev/null | grep -q "libEGL.so.1" || need+=(libegl1 libgl1 libgles2)
+ldconfig -p 2>/dev/null | grep -q "libEGL_mesa" || need+=(libegl-mesa0 libgl1-mesa-dri)
+if [ ${#need[@]} -gt 0 ]; then
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    echo "installing system packages: ${need[*]}"
+    apt-get update -qq >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
+  else
+    echo "missing system packages (install them): ${need[*]}" >&2
+    exit 1
+  fi
+fi
