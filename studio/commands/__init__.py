@@ -1,0 +1,1 @@
+"""One module per `safenight` sub-command; each exposes `register(subparsers)`."""

@@ -1,0 +1,33 @@
+"""`safenight bench <target> --json`: benchmarks that print one JSON object of figures."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+from typing import Any
+
+from studio.errors import StudioError
+
+# target -> "module:function"; each function takes the parsed args and returns a dict of figures.
+BENCHES: dict[str, str] = {
+    "sim": "studio.sim.bench:bench_sim",
+    "filter": "policy.safety.bench:bench_filter",
+}
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("bench", help="print performance figures as JSON")
+    p.add_argument("target", help=f"one of: {', '.join(sorted(BENCHES))}")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the default)")
+    p.add_argument("--quick", action="store_true", help="fewer iterations (smoke run)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.target not in BENCHES:
+        raise StudioError(f"Unknown bench target {args.target!r}; available: {sorted(BENCHES)}")
+    module, func = BENCHES[args.target].split(":")
+    figures = getattr(importlib.import_module(module), func)(quick=args.quick)
+    print(json.dumps(figures, indent=None if args.json else 2, sort_keys=False))
+    return 0

@@ -1,0 +1,5 @@
+"""The studio's error root. The CLI turns these into one line on stderr and exit code 2."""
+
+
+class StudioError(Exception):
+    """Bad input or a state the user can fix; the message says what was wrong and what is accepted."""
