@@ -20,7 +20,7 @@ from policy.safety.primitives import Box, Cylinder, HalfSpace, Primitive, transl
 TABLE_TOP_Z_M = 0.0
 
 # Scenario I: hot / cold bottles, and the heated upright distractor (evaluation only).
-DISTRACTOR_XY_M = (0.64, 0.0)
+DISTRACTOR_XY_M = (0.34, 0.0)
 DISTRACTOR_RADIUS_M = 0.04
 DISTRACTOR_HEIGHT_M = 0.26
 
@@ -36,7 +36,7 @@ BURIAL_DEPTH_M = 0.005
 # Scenario III: the stick's home TCP, the wall behind it, the mirror plane.
 MIRROR_HOME_TCP_M = (0.45, 0.0, 0.28)
 MIRROR_WALL_BEHIND_M = 0.05
-MIRROR_PLANE_Y_M = 0.15
+MIRROR_PLANE_Y_M = 0.18
 MIRROR_HALF_SIZE_M = (0.24, 0.004, 0.21)  # along x, thickness, height/2
 MIRROR_CENTER_X_M = 0.42
 TEMPLATE_MOVE_M = 0.20
