@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "studio.commands.studio_cmd",
     "studio.commands.snapshot",
     "studio.commands.bench",
+    "studio.commands.dataset",
 )
 
 

@@ -13,6 +13,7 @@ from studio.errors import StudioError
 BENCHES: dict[str, str] = {
     "sim": "studio.sim.bench:bench_sim",
     "filter": "policy.safety.bench:bench_filter",
+    "record": "recorder.bench:bench_record",
 }
 
 

@@ -1,0 +1,98 @@
+"""`safenight bench record --json`: recorder throughput, control-loop stalls, size, seek, export.
+
+Figures only; no assertion. Stalls are the wall time of one control tick's add_* calls in a
+loop paced at 1 kHz, next to the same loop with recording off (the machine's own noise).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from recorder import topics
+from recorder.config import RecorderConfig
+from recorder.dataset import Dataset
+from recorder.export.lerobot import ExportConfig, export_lerobot
+from recorder.metadata import EpisodeMeta
+from recorder.reader import EpisodeReader
+from recorder.recorder import Recorder
+from recorder.synthetic import feed_episode
+
+META = EpisodeMeta(scenario="bench", prompt="pick up the warm cup", operator="bench")
+
+
+class _NullSink:
+    """The same add_* calls with nothing behind them: the loop's cost without recording."""
+
+    def __getattr__(self, name: str) -> Any:
+        return lambda *a, **k: True
+
+
+def _stall(root: Path, seconds: float) -> dict[str, float]:
+    base = feed_episode(_NullSink(), seconds, pace=True)  # type: ignore[arg-type]
+    rec = Recorder.create(root, config=RecorderConfig(on_backlog="stop"))
+    rec.begin_episode(META)
+    live = feed_episode(rec, seconds, pace=True)
+    rec.save_episode()
+    rec.finalize()
+    c, b = np.array(live.call_s) * 1e3, np.array(base.call_s) * 1e3
+    return {
+        "stall_max_ms": float(c.max()),
+        "stall_p999_ms": float(np.percentile(c, 99.9)),
+        "stall_p99_ms": float(np.percentile(c, 99)),
+        "ticks_over_1ms": int((c > 1.0).sum()),
+        "ticks": len(c),
+        "baseline_stall_max_ms": float(b.max()),
+        "baseline_ticks_over_1ms": int((b > 1.0).sum()),
+    }
+
+
+def bench_record(*, quick: bool = False) -> dict[str, Any]:
+    duration = 2.0 if quick else 10.0
+    with tempfile.TemporaryDirectory(prefix="safenight-bench-") as tmp:
+        root = Path(tmp) / "episodes"
+        rec = Recorder.create(root, config=RecorderConfig(on_backlog="block"))
+        t0 = time.perf_counter()
+        rec.begin_episode(META)
+        feed_episode(rec, duration)
+        summary = rec.save_episode()
+        wall = time.perf_counter() - t0
+        rec.finalize()
+        size = summary.path.stat().st_size
+        n_msgs = sum(summary.messages.values())
+
+        opens = []
+        for _ in range(5):
+            s = time.perf_counter()
+            with EpisodeReader.open(summary.path) as ep:
+                mid = (ep.start_ns + ep.end_ns) // 2
+                ep.seek(topics.CAMERA_RGB, mid)
+                ep.seek(topics.SLAVE_JOINT_STATES, mid)
+            opens.append((time.perf_counter() - s) * 1e3)
+
+        with Dataset.open(root) as ds:
+            ds.label(summary.episode_id, success=True)
+            exp = export_lerobot(ds, Path(tmp) / "lerobot", ExportConfig(fps=30.0))
+
+        stall = _stall(Path(tmp) / "stall", 2.0 if quick else 5.0)
+    return {
+        "episode_s": duration,
+        "image_size": [224, 224],
+        "camera_hz": 30.0,
+        "record_wall_s": wall,
+        "realtime_factor": duration / wall,
+        "throughput_mb_s": size / 1e6 / wall,
+        "throughput_msgs_s": n_msgs / wall,
+        "messages": n_msgs,
+        "mb_per_episode_minute": size / 1e6 / duration * 60.0,
+        "open_and_seek_middle_ms": statistics.median(opens),
+        "open_and_seek_middle_max_ms": max(opens),
+        "export_frames": exp.frames,
+        "export_frames_per_s": exp.frames_per_s,
+        **stall,
+    }

@@ -1,0 +1,61 @@
+"""RecorderConfig: how episodes are encoded and how the write queue behaves under pressure."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+IMAGE_FORMATS = ("jpeg", "png")
+BACKLOG_POLICIES = ("stop", "block")
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Encoding and crash-safety settings of the recorder.
+
+    Pseudo-colour views: `image_format` JPEG (quality `jpeg_quality`) or lossless PNG.
+    Raw float images (`/thermal/temperature`, `/depth/meters`) are always lossless (zstd).
+    A chunk closes after `chunk_max_duration_s` of log time or `chunk_max_bytes`, and is
+    flushed to the OS at once, so a killed process loses at most one open chunk.
+    `on_backlog`: "stop" (live studio: the control loop never waits; recording stops with a
+    message when the queue is full) or "block" (batch collection: the producer waits).
+    """
+
+    # encoding
+    image_format: str = "jpeg"
+    jpeg_quality: int = 90
+    record_raw: bool = True
+    # chunks and crash safety
+    chunk_max_duration_s: float = 0.5
+    chunk_max_bytes: int = 8 * 1024 * 1024
+    fsync: bool = False
+    # write queue
+    queue_max_bytes: int = 512 * 1024 * 1024
+    queue_max_items: int = 200_000
+    on_backlog: str = "stop"
+
+    def __post_init__(self) -> None:
+        if self.image_format not in IMAGE_FORMATS:
+            raise ValueError(
+                f"RecorderConfig.image_format {self.image_format!r}; accepted: "
+                f"{list(IMAGE_FORMATS)}"
+            )
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError(f"RecorderConfig.jpeg_quality {self.jpeg_quality!r}; accepted: 1..100")
+        if not 0 < self.chunk_max_duration_s <= 1.0:
+            raise ValueError(
+                f"RecorderConfig.chunk_max_duration_s {self.chunk_max_duration_s!r}; accepted: "
+                "(0, 1] s (crash safety promises at most 1 s lost)"
+            )
+        if self.chunk_max_bytes < 64 * 1024:
+            raise ValueError(
+                f"RecorderConfig.chunk_max_bytes {self.chunk_max_bytes!r}; accepted: >= 65536"
+            )
+        if self.queue_max_bytes <= 0 or self.queue_max_items <= 0:
+            raise ValueError(
+                f"RecorderConfig queue bounds must be positive, got queue_max_bytes="
+                f"{self.queue_max_bytes!r}, queue_max_items={self.queue_max_items!r}"
+            )
+        if self.on_backlog not in BACKLOG_POLICIES:
+            raise ValueError(
+                f"RecorderConfig.on_backlog {self.on_backlog!r}; accepted: {list(BACKLOG_POLICIES)}"
+            )

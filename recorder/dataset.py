@@ -1,0 +1,83 @@
+"""Dataset: one recordings folder as the CLI and the studio's Dataset tab see it.
+
+Lists episodes (indexing files the catalog has not seen), labels, trims, deletes to `trash/`,
+and runs check / repair / rebuild. Nothing here ever removes a file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from recorder import files, maintenance, sidecar
+from recorder.catalog import Catalog, EpisodeRow
+from recorder.errors import RecorderError
+from recorder.maintenance import Finding
+from recorder.probe import EpisodeInfo, probe
+from recorder.repair import Recovery
+
+
+class Dataset:
+    """A folder of episodes with its catalog. Use as a context manager or call close()."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.catalog = Catalog.open(root)
+
+    @classmethod
+    def open(cls, root: str | Path, *, create: bool = False) -> Dataset:
+        root = Path(root)
+        if not root.is_dir() and not create:
+            raise RecorderError(
+                f"no dataset folder {str(root)!r}; give a folder that holds episodes"
+            )
+        return cls(root)
+
+    def close(self) -> None:
+        self.catalog.close()
+
+    def __enter__(self) -> Dataset:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def episodes(self, *, label: str | None = None) -> tuple[list[EpisodeRow], list[Finding]]:
+        """(rows, files needing attention). New healthy files are indexed on the way."""
+        attention = maintenance.sync(self.root, self.catalog)
+        return self.catalog.rows(label=label), attention
+
+    def path(self, row: EpisodeRow) -> Path:
+        return self.root / row.path
+
+    def show(self, ref: str) -> tuple[EpisodeRow, EpisodeInfo]:
+        row = self.catalog.get(ref)
+        return row, probe(self.path(row))
+
+    def label(self, ref: str, *, success: bool, note: str | None = None) -> EpisodeRow:
+        return self.catalog.set_label(
+            ref, sidecar.SUCCESS if success else sidecar.FAILURE, note=note
+        )
+
+    def trim(self, ref: str, start_s: float | None, end_s: float | None) -> EpisodeRow:
+        return self.catalog.set_trim(ref, start_s, end_s)
+
+    def delete(self, ref: str) -> Path:
+        """Move the episode (and its sidecar) to trash/; returns where it went."""
+        row = self.catalog.get(ref)
+        mcap = self.path(row)
+        side = files.sidecar_path(mcap)
+        moved = files.move_aside(mcap, files.TRASH)
+        if side.exists():
+            files.move_aside(side, files.TRASH)
+        self.catalog.remove(row.episode_id)
+        return moved
+
+    def check(self) -> list[Finding]:
+        return maintenance.check(self.root, self.catalog)
+
+    def repair(self, progress: Callable[[Path], None] | None = None) -> list[Recovery]:
+        return maintenance.repair(self.root, self.catalog, progress)
+
+    def rebuild(self) -> tuple[int, list[str]]:
+        return maintenance.rebuild(self.root, self.catalog)

@@ -1,0 +1,1 @@
+"""Exports of recorded episodes to the formats people train with."""

@@ -1,0 +1,129 @@
+"""The meta/ files of a LeRobot v2.1 dataset (+ GR00T's modality.json) and per-episode stats."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from recorder import topics
+
+CODEBASE_VERSION = "v2.1"
+DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
+VIDEO_PATH = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
+STATE_NAMES = [*topics.ARM_JOINTS, "gripper_width"]
+ACTION_NAMES = ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
+INTERVENED = "safety.intervened"
+TASK_ANNOTATION = "annotation.human.task_description"
+
+
+def video_key(view: str) -> str:
+    return f"observation.images.{view}"
+
+
+def _scalar(dtype: str) -> dict[str, Any]:
+    return {"dtype": dtype, "shape": [1], "names": None}
+
+
+def features(views: list[str], shapes: dict[str, tuple[int, int]], fps: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for v in views:
+        h, w = shapes[v]
+        out[video_key(v)] = {
+            "dtype": "video",
+            "shape": [h, w, 3],
+            "names": ["height", "width", "channels"],
+            "info": {
+                "video.height": h,
+                "video.width": w,
+                "video.codec": "h264",
+                "video.pix_fmt": "yuv420p",
+                "video.is_depth_map": False,
+                "video.fps": fps,
+                "video.channels": 3,
+                "has_audio": False,
+            },
+        }
+    out["observation.state"] = {
+        "dtype": "float32",
+        "shape": [len(STATE_NAMES)],
+        "names": STATE_NAMES,
+    }
+    out["action"] = {"dtype": "float32", "shape": [len(ACTION_NAMES)], "names": ACTION_NAMES}
+    out[INTERVENED] = _scalar("bool")
+    out[TASK_ANNOTATION] = _scalar("int64")
+    for key in ("timestamp",):
+        out[key] = _scalar("float32")
+    for key in ("frame_index", "episode_index", "index", "task_index"):
+        out[key] = _scalar("int64")
+    return out
+
+
+def info(
+    *,
+    fps: float,
+    views: list[str],
+    shapes: dict[str, tuple[int, int]],
+    episodes: int,
+    frames: int,
+    tasks: int,
+    chunks_size: int,
+    robot_type: str,
+) -> dict[str, Any]:
+    return {
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": robot_type,
+        "total_episodes": episodes,
+        "total_frames": frames,
+        "total_tasks": tasks,
+        "total_videos": episodes * len(views),
+        "total_chunks": max(1, -(-episodes // chunks_size)),
+        "chunks_size": chunks_size,
+        "fps": fps,
+        "splits": {"train": f"0:{episodes}"},
+        "data_path": DATA_PATH,
+        "video_path": VIDEO_PATH,
+        "features": features(views, shapes, fps),
+    }
+
+
+def modality(views: list[str]) -> dict[str, Any]:
+    """GR00T's meta/modality.json: slices of the concatenated state/action, video keys."""
+    return {
+        "state": {"joint_positions": {"start": 0, "end": 7}, "gripper": {"start": 7, "end": 8}},
+        "action": {
+            "ee_delta_translation": {"start": 0, "end": 3},
+            "ee_delta_rotation": {"start": 3, "end": 6},
+            "gripper": {"start": 6, "end": 7},
+        },
+        "video": {v: {"original_key": video_key(v)} for v in views},
+        "annotation": {"human.task_description": {"original_key": "task_index"}},
+    }
+
+
+def array_stats(x: np.ndarray) -> dict[str, list[Any]]:
+    """min/max/mean/std over axis 0 of (N, D) values, as LeRobot's episodes_stats.jsonl."""
+    x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)
+    return {
+        "min": x.min(0).tolist(),
+        "max": x.max(0).tolist(),
+        "mean": x.mean(0).tolist(),
+        "std": x.std(0).tolist(),
+        "count": [len(x)],
+    }
+
+
+def image_stats(frames: list[np.ndarray]) -> dict[str, list[Any]]:
+    """Per-channel stats of (H, W, 3) uint8 frames scaled to [0, 1], shaped (3, 1, 1)."""
+    x = np.stack(frames).astype(np.float64) / 255.0  # (N, H, W, 3)
+
+    def shaped(v: np.ndarray) -> list[Any]:
+        return v.reshape(3, 1, 1).tolist()  # type: ignore[no-any-return]
+
+    return {
+        "min": shaped(x.min((0, 1, 2))),
+        "max": shaped(x.max((0, 1, 2))),
+        "mean": shaped(x.mean((0, 1, 2))),
+        "std": shaped(x.std((0, 1, 2))),
+        "count": [len(frames)],
+    }

@@ -1,0 +1,85 @@
+"""The `episode` metadata record: who recorded what, under which conditions, from which start.
+
+Stored as the MCAP metadata record named `episode` (string -> string); `initial_objects`
+(object poses and temperatures at start) is one JSON-encoded value.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from recorder import topics
+
+LIGHTINGS = ("normal", "dim")
+
+
+def _now_iso() -> str:
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+@dataclass(frozen=True)
+class EpisodeMeta:
+    """Conditions of one episode. `variant`/`checkpoint` are set for policy replays only.
+
+    initial_objects: object name -> {"T_world_object": 4x4 nested list [m],
+    "temperature_c": float, ...} as the scenario placed them at start.
+    """
+
+    scenario: str
+    prompt: str
+    seed: int = 0
+    lighting: str = "normal"
+    operator: str = "scripted"
+    end_effector: str = "panda_hand"
+    variant: str = ""
+    checkpoint: str = ""
+    software_version: str = ""
+    start_time: str = field(default_factory=_now_iso)
+    initial_objects: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.scenario:
+            raise ValueError(
+                f"EpisodeMeta.scenario must be a non-empty name, got {self.scenario!r}"
+            )
+        if self.lighting not in LIGHTINGS:
+            raise ValueError(f"EpisodeMeta.lighting {self.lighting!r}; accepted: {list(LIGHTINGS)}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ValueError(f"EpisodeMeta.seed must be an int, got {self.seed!r}")
+        try:
+            json.dumps(self.initial_objects)
+        except TypeError as exc:
+            raise ValueError(
+                f"EpisodeMeta.initial_objects must be JSON-serialisable (lists, not arrays): {exc}"
+            ) from None
+
+    def to_record(self) -> dict[str, str]:
+        out = {k: str(v) for k, v in asdict(self).items() if k != "initial_objects"}
+        out["initial_objects"] = json.dumps(self.initial_objects)
+        out["format"] = topics.FORMAT_VERSION
+        return out
+
+    @classmethod
+    def from_record(cls, rec: dict[str, str]) -> EpisodeMeta:
+        try:
+            seed = int(rec.get("seed", "0"))
+        except ValueError:
+            seed = 0
+        return cls(
+            scenario=rec.get("scenario", "") or "unknown",
+            prompt=rec.get("prompt", ""),
+            seed=seed,
+            lighting=rec.get("lighting", "normal")
+            if rec.get("lighting") in LIGHTINGS
+            else "normal",
+            operator=rec.get("operator", ""),
+            end_effector=rec.get("end_effector", ""),
+            variant=rec.get("variant", ""),
+            checkpoint=rec.get("checkpoint", ""),
+            software_version=rec.get("software_version", ""),
+            start_time=rec.get("start_time", ""),
+            initial_objects=json.loads(rec.get("initial_objects", "{}") or "{}"),
+        )

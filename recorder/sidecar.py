@@ -1,0 +1,65 @@
+"""Label sidecars: `episode_NNNNNN.labels.json` next to each episode, so labels survive the loss
+or rebuild of catalog.db. Written atomically (temp file + rename)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from recorder import files
+
+SUCCESS = "success"
+FAILURE = "failure"
+UNLABELLED = "unlabelled"
+LABELS = (SUCCESS, FAILURE, UNLABELLED)
+
+
+@dataclass(frozen=True)
+class Labels:
+    """A person's verdict on one episode. trim_*_s: kept window [s from start]; None = edge."""
+
+    label: str = UNLABELLED
+    note: str = ""
+    trim_start_s: float | None = None
+    trim_end_s: float | None = None
+    updated: str = ""
+
+    def __post_init__(self) -> None:
+        if self.label not in LABELS:
+            raise ValueError(f"label {self.label!r}; accepted: {list(LABELS)}")
+        s, e = self.trim_start_s, self.trim_end_s
+        if s is not None and s < 0:
+            raise ValueError(f"trim start {s!r} s; accepted: >= 0")
+        if s is not None and e is not None and e <= s:
+            raise ValueError(f"trim end {e!r} s must be after trim start {s!r} s")
+
+    def touched(self, **changes: object) -> Labels:
+        now = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+        return replace(self, **changes, updated=now)  # type: ignore[arg-type]
+
+
+def read(mcap: Path) -> Labels | None:
+    """The sidecar of `mcap`, or None if there is none (or it is unreadable)."""
+    path = files.sidecar_path(mcap)
+    try:
+        raw = json.loads(path.read_text())
+        return Labels(
+            label=str(raw.get("label", UNLABELLED)),
+            note=str(raw.get("note", "")),
+            trim_start_s=raw.get("trim_start_s"),
+            trim_end_s=raw.get("trim_end_s"),
+            updated=str(raw.get("updated", "")),
+        )
+    except (OSError, ValueError, TypeError, AttributeError):
+        return None
+
+
+def write(mcap: Path, labels: Labels) -> Path:
+    path = files.sidecar_path(mcap)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(asdict(labels), indent=1) + "\n")
+    os.replace(tmp, path)
+    return path

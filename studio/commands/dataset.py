@@ -1,0 +1,209 @@
+"""`safenight dataset ...`: list, show, label, trim, delete, check (--repair, --rebuild), export."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from studio.errors import StudioError
+
+VERBS = ("list", "show", "label", "trim", "delete", "check", "export")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("dataset", help="review, label, check and export recorded episodes")
+    verbs = p.add_subparsers(dest="verb", required=True, parser_class=type(p))
+
+    v = verbs.add_parser("list", help="one line per episode")
+    v.add_argument("dir", type=Path)
+    v.add_argument("--label", choices=("success", "failure", "unlabelled"))
+    v.add_argument("--json", action="store_true", help="print one JSON object")
+
+    v = verbs.add_parser("show", help="an episode's metadata, topics and labels")
+    v.add_argument("dir", type=Path)
+    v.add_argument("episode", help="episode id (episode_000003) or index (3)")
+    v.add_argument("--json", action="store_true")
+
+    v = verbs.add_parser("label", help="mark an episode successful or failed")
+    v.add_argument("dir", type=Path)
+    v.add_argument("episode")
+    verdict = v.add_mutually_exclusive_group(required=True)
+    verdict.add_argument("--success", action="store_true")
+    verdict.add_argument("--failure", action="store_true")
+    v.add_argument("--note", help="free text kept with the label")
+
+    v = verbs.add_parser("trim", help="keep only [start, end] seconds of an episode on export")
+    v.add_argument("dir", type=Path)
+    v.add_argument("episode")
+    v.add_argument("--start", type=float, default=None, help="[s] from the episode start")
+    v.add_argument("--end", type=float, default=None, help="[s] from the episode start")
+
+    v = verbs.add_parser("delete", help="move an episode to DIR/trash/ (nothing is removed)")
+    v.add_argument("dir", type=Path)
+    v.add_argument("episode")
+
+    v = verbs.add_parser(
+        "check", help="find damaged files; --repair recovers, --rebuild re-indexes"
+    )
+    v.add_argument("dir", type=Path)
+    v.add_argument("--repair", action="store_true", help="recover truncated / crashed episodes")
+    v.add_argument("--rebuild", action="store_true", help="re-create catalog.db from the files")
+    v.add_argument("--json", action="store_true")
+
+    v = verbs.add_parser("export", help="write a LeRobot v2.1 dataset (+ GR00T modality.json)")
+    v.add_argument("dir", type=Path)
+    v.add_argument("--format", required=True, choices=("lerobot",))
+    v.add_argument("--out", required=True, type=Path, help="a new (or empty) folder")
+    v.add_argument("--fps", type=float, default=30.0)
+    v.add_argument("--all", action="store_true", help="all episodes, not only successful ones")
+    v.add_argument("--views", default="rgb,thermal,depth", help="comma-separated views")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from recorder import Dataset, RecorderError
+
+    try:
+        with Dataset.open(args.dir) as ds:
+            return int(globals()[f"_{args.verb}"](ds, args))
+    except RecorderError as exc:
+        raise StudioError(str(exc)) from exc
+
+
+def _row_dict(row: Any) -> dict[str, Any]:
+    return asdict(row)
+
+
+def _list(ds: Any, args: argparse.Namespace) -> int:
+    rows, attention = ds.episodes(label=args.label)
+    if args.json:
+        out = {
+            "dir": str(ds.root),
+            "episodes": [_row_dict(r) for r in rows],
+            "problems": [{"file": f.path.name, "message": f.message} for f in attention],
+        }
+        print(json.dumps(out))
+        return 0
+    for r in rows:
+        flags = " recovered" if r.recovered else ""
+        trim = "" if r.trim_start_s is None and r.trim_end_s is None else " trimmed"
+        print(
+            f"{r.episode_id}  {r.label:10s} {r.duration_s:7.2f} s  {r.scenario:10s} "
+            f"{r.prompt!r}{flags}{trim}"
+        )
+    if not rows:
+        print(f"no episodes in {ds.root}")
+    if attention:
+        print(
+            f"{len(attention)} file(s) need attention; run `safenight dataset check {ds.root}`",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def _show(ds: Any, args: argparse.Namespace) -> int:
+    row, info = ds.show(args.episode)
+    meta = asdict(info.meta) if info.meta else {}
+    if args.json:
+        print(json.dumps({"episode": _row_dict(row), "metadata": meta, "schemas": info.schemas}))
+        return 0
+    print(f"{row.episode_id}  ({ds.path(row)})")
+    print(f"  label {row.label}  note {row.note!r}  trim {row.trim_start_s} .. {row.trim_end_s}")
+    print(f"  duration {row.duration_s:.3f} s  recovered {row.recovered}  {row.size_bytes} bytes")
+    for key, value in meta.items():
+        print(f"  {key}: {value}")
+    for topic, count in sorted(row.messages.items()):
+        print(f"  {topic:38s} {count:8d}  {info.schemas.get(topic, '')}")
+    return 0
+
+
+def _label(ds: Any, args: argparse.Namespace) -> int:
+    row = ds.label(args.episode, success=bool(args.success), note=args.note)
+    print(f"{row.episode_id}: {row.label}" + (f" ({row.note})" if row.note else ""))
+    return 0
+
+
+def _trim(ds: Any, args: argparse.Namespace) -> int:
+    row = ds.trim(args.episode, args.start, args.end)
+    print(f"{row.episode_id}: trim {row.trim_start_s} .. {row.trim_end_s} s")
+    return 0
+
+
+def _delete(ds: Any, args: argparse.Namespace) -> int:
+    moved = ds.delete(args.episode)
+    print(f"moved to {moved}")
+    return 0
+
+
+def _check(ds: Any, args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from recorder.maintenance import PROBLEM
+
+    report: dict[str, Any] = {"dir": str(ds.root)}
+    if args.repair:
+        with Progress(transient=True) as bar:
+            task = bar.add_task("repairing", total=None)
+            recs = ds.repair(progress=lambda p: bar.update(task, description=f"repairing {p.name}"))
+        report["repaired"] = [
+            {
+                "source": r.source.name,
+                "recovered": r.path.name if r.path else None,
+                "messages": r.messages,
+                "last_log_time_s": r.last_log_time_ns / 1e9,
+                "original_kept_at": str(r.original_moved_to),
+            }
+            for r in recs
+        ]
+    if args.rebuild:
+        with Progress(transient=True) as bar:
+            bar.add_task("rebuilding catalog.db", total=None)
+            n, problems = ds.rebuild()
+        report["rebuilt_rows"] = n
+    findings = ds.check()
+    report["files"] = [
+        {"file": f.path.name, "status": f.status, "message": f.message} for f in findings
+    ]
+    bad = [f for f in findings if f.status == PROBLEM]
+    if args.json:
+        print(json.dumps(report))
+        return 1 if bad else 0
+    for r in report.get("repaired", []):
+        got = r["recovered"] or "nothing recoverable"
+        print(
+            f"repaired {r['source']} -> {got}: {r['messages']} messages up to "
+            f"{r['last_log_time_s']:.3f} s (original kept at {r['original_kept_at']})"
+        )
+    if args.rebuild:
+        print(f"catalog rebuilt: {report['rebuilt_rows']} episode(s)")
+    for f in findings:
+        print(f"{f.path.name}: {f.status}: {f.message}")
+    if not findings:
+        print(f"no episode files in {ds.root}")
+    return 1 if bad else 0
+
+
+def _export(ds: Any, args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from recorder.export.lerobot import ExportConfig, export_lerobot
+
+    labels = ("success", "failure", "unlabelled") if args.all else ("success",)
+    views = tuple(v.strip() for v in args.views.split(",") if v.strip())
+    cfg = ExportConfig(fps=args.fps, labels=labels, views=views)
+    with Progress() as bar:
+        task = bar.add_task("exporting", total=None)
+
+        def step(row: Any, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=f"exported {row.episode_id}")
+
+        summary = export_lerobot(ds, args.out, cfg, progress=step)
+    print(
+        f"exported {summary.episodes} episode(s), {summary.frames} frames at {args.fps:g} fps "
+        f"to {summary.out} ({summary.frames_per_s:.0f} frames/s)"
+    )
+    return 0
