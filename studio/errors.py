@@ -2,4 +2,7 @@
 
 
 class StudioError(Exception):
-    """Bad input or a state the user can fix; the message says what was wrong and what is accepted."""
+    """Bad input or a state the user can fix.
+
+    The message says what was wrong and what is accepted.
+    """

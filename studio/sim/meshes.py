@@ -16,6 +16,7 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 log = logging.getLogger(__name__)
 MAX_FACES_PER_PART = 1500
@@ -56,7 +57,7 @@ def _convert(src: Path, out_dir: Path, manifest: Path) -> list[MeshPart]:
     import trimesh
 
     log.info("converting %s -> %s", src.name, out_dir)
-    scene = trimesh.load(src, force="scene")
+    scene: Any = trimesh.load(src, force="scene")
     by_colour: dict[tuple[int, int, int, int], list[trimesh.Trimesh]] = {}
     for node in scene.graph.nodes_geometry:
         T, geom_name = scene.graph[node]
@@ -71,7 +72,7 @@ def _convert(src: Path, out_dir: Path, manifest: Path) -> list[MeshPart]:
     out_dir.mkdir(parents=True, exist_ok=True)
     entries: list[dict] = []
     for i, (rgba, meshes) in enumerate(sorted(by_colour.items())):
-        merged = trimesh.util.concatenate(meshes)
+        merged: Any = trimesh.util.concatenate(meshes)
         merged.merge_vertices()
         if len(merged.faces) > MAX_FACES_PER_PART:
             merged = merged.simplify_quadric_decimation(face_count=MAX_FACES_PER_PART)

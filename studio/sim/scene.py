@@ -216,7 +216,7 @@ class World:
         mujoco.mj_forward(self.model, self.data)
 
     def set_slave_command(self, q_cmd: np.ndarray, gripper_closed: bool | None = None) -> None:
-        """The slave's joint-impedance set point [rad] (and gripper), held until the next command."""
+        """The slave's joint-impedance set point [rad] (and gripper), held until the next one."""
         self.data.ctrl[self._slave_act] = q_cmd
         if gripper_closed is not None and self._grip_act is not None:
             self.data.ctrl[self._grip_act[0]] = 0.0 if gripper_closed else FINGER_OPEN_M

@@ -122,6 +122,7 @@ class SensorRig:
         self._thermal_fovy = float(
             np.rad2deg(2 * np.arctan(np.tan(np.deg2rad(tc.hfov_deg) / 2) * th / tw))
         )
+        self._seg_lut: dict[tuple[str, int], np.ndarray] = {}
         self._init_thermal_tables()
 
     def make_current(self) -> None:
@@ -181,16 +182,22 @@ class SensorRig:
         near, far = np.float32(self._near), np.float32(self._far)
         return np.flipud(near / (np.float32(1.0) - buf * (np.float32(1.0) - near / far)))
 
-    def _segment_ids(self, seg_rgb: np.ndarray) -> np.ndarray:
+    def _segment_ids(self, seg_rgb: np.ndarray, camera: str) -> np.ndarray:
         """(H, W) geom id per pixel (model.ngeom for background), image rows top-down."""
         seg = seg_rgb.astype(np.int32)
         seg = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)
         scn = self._scn
-        lut = np.full(scn.ngeom + 1, self.world.model.ngeom, np.int32)
-        for i in range(scn.ngeom):
-            g = scn.geoms[i]
-            if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.segid >= 0:
-                lut[g.segid + 1] = g.objid
+        lut = self._seg_lut.get((camera, scn.ngeom))
+        last = scn.geoms[scn.ngeom - 1] if scn.ngeom else None
+        if lut is None or (last is not None and lut[last.segid + 1] != last.objid):
+            # The scene lists the same geoms in the same order while the visible groups do not
+            # change, so the segment-id table is built once (checked on the last geom).
+            lut = np.full(scn.ngeom + 1, self.world.model.ngeom, np.int32)
+            for i in range(scn.ngeom):
+                g = scn.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.segid >= 0:
+                    lut[g.segid + 1] = g.objid
+            self._seg_lut[(camera, scn.ngeom)] = lut
         return np.flipud(lut[np.clip(seg, 0, scn.ngeom)])
 
     def render_rgbd(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -202,7 +209,9 @@ class SensorRig:
     def render_thermal_native(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Per-pixel geom ids and depth [m] at the thermal camera's native resolution."""
         self._render(data, THERMAL_CAMERA.name, self._opt_th, self._th_buf, self._th_depth, True)
-        return self._segment_ids(self._th_buf), self._linear_depth(self._th_depth)
+        return self._segment_ids(self._th_buf, THERMAL_CAMERA.name), self._linear_depth(
+            self._th_depth
+        )
 
     def _to_view(self, native: np.ndarray, interpolation: int) -> np.ndarray:
         x0, side = self._crop
@@ -300,4 +309,4 @@ class SensorRig:
             ids, _ = self.render_thermal_native(data)
             return self._to_view(ids, cv2.INTER_NEAREST)
         self._render(data, RGBD_CAMERA.name, self._opt_rgb, self._rgb_buf, self._rgb_depth, True)
-        return self._segment_ids(self._rgb_buf)
+        return self._segment_ids(self._rgb_buf, RGBD_CAMERA.name)

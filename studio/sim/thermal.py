@@ -61,18 +61,18 @@ def _band_lut(band_um: tuple[float, float]) -> np.ndarray:
     spectral = (
         2 * H_PLANCK * C_LIGHT**2 / lam**5 / np.expm1(H_PLANCK * C_LIGHT / (lam * K_BOLTZMANN * T))
     )
-    return np.trapezoid(spectral, lam, axis=1)  # W / (m^2 sr)
+    return np.asarray(np.trapezoid(spectral, lam, axis=1))  # W / (m^2 sr)
 
 
 def band_radiance(
-    temperature_c: np.ndarray, band_um: tuple[float, float] = (8.0, 14.0)
+    temperature_c: np.ndarray | float, band_um: tuple[float, float] = (8.0, 14.0)
 ) -> np.ndarray:
     """B(T): in-band blackbody radiance [W/(m^2 sr)] of a surface at `temperature_c`."""
-    return band_radiance_and_slope(temperature_c, band_um)[0]
+    return np.asarray(band_radiance_and_slope(temperature_c, band_um)[0])
 
 
 def band_radiance_and_slope(
-    temperature_c: np.ndarray, band_um: tuple[float, float] = (8.0, 14.0)
+    temperature_c: np.ndarray | float, band_um: tuple[float, float] = (8.0, 14.0)
 ) -> tuple[np.ndarray, np.ndarray]:
     """B(T) and dB/dT [W/(m^2 sr K)], linear interpolation in the uniform table (float32)."""
     lut = _band_lut(band_um).astype(np.float32)
@@ -89,7 +89,7 @@ def brightness_temperature_c(
     radiance: np.ndarray, band_um: tuple[float, float] = (8.0, 14.0)
 ) -> np.ndarray:
     """B^-1(L) [degC]."""
-    return np.interp(radiance, _band_lut(band_um), LUT_T_K) - ZERO_C_K
+    return np.asarray(np.interp(radiance, _band_lut(band_um), LUT_T_K) - ZERO_C_K)
 
 
 @cache
@@ -138,7 +138,7 @@ def form_thermal_image(
 ) -> ThermalImage:
     """The native-resolution LWIR frame from per-pixel surface temperature and emissivity."""
     band = config.band_um
-    B_amb = float(band_radiance(np.float32(ambient_c), band))
+    B_amb = float(band_radiance(float(ambient_c), band))
     B_s, dB_dT = band_radiance_and_slope(surface_c, band)
     L = emissivity * B_s + (1.0 - emissivity) * np.float32(B_amb)
     L = cv2.GaussianBlur(L.astype(np.float32), (0, 0), config.psf_sigma_px)

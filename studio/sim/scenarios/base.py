@@ -33,7 +33,8 @@ class SceneObject:
     """A named object of the scenario: the geoms that draw it and where its centre is.
 
     `center_body` (a body name) or `center_world` gives the centre that is projected to
-    `center_px` in every view, even where the object is occluded.
+    `center_px`. An object with `hidden_by_design` (the buried target) keeps a centre-only entry
+    in views where no pixel of it is visible; others then have no entry.
     """
 
     name: str
@@ -41,6 +42,7 @@ class SceneObject:
     temperature_c: float
     center_body: str | None = None
     center_world: tuple[float, float, float] | None = None
+    hidden_by_design: bool = False
 
 
 class Scenario(ABC):
@@ -56,7 +58,8 @@ class Scenario(ABC):
             variant = self.variants[0]
         if variant not in self.variants:
             raise StudioError(
-                f"Scenario {self.name!r} has no variant {variant!r}; available: {list(self.variants)}"
+                f"Scenario {self.name!r} has no variant {variant!r}; "
+                f"available: {list(self.variants)}"
             )
         self.seed = int(seed)
         self.variant = variant
@@ -65,7 +68,8 @@ class Scenario(ABC):
             prompt = self.prompts[int(self.rng.integers(len(self.prompts)))]
         if prompt not in self.prompts:
             raise StudioError(
-                f"Scenario {self.name!r} does not accept the prompt {prompt!r}; accepted: {list(self.prompts)}"
+                f"Scenario {self.name!r} does not accept the prompt {prompt!r}; "
+                f"accepted: {list(self.prompts)}"
             )
         self.prompt = prompt
         self._draw_layout()

@@ -162,7 +162,11 @@ class Buried(Scenario):
                 center_body="litter_box",
             ),
             SceneObject(
-                "buried_target", ("buried_target_geom",), self.target_c, center_body="buried_target"
+                "buried_target",
+                ("buried_target_geom",),
+                self.target_c,
+                center_body="buried_target",
+                hidden_by_design=True,
             ),
         )
 

@@ -2,8 +2,9 @@
 
 Layouts: `single_box` and `two_boxes` (training; in two boxes the operator touches either with
 equal probability) and `mirror` (evaluation: the near real box plus a planar mirror that shows
-its virtual image beside it, so RGB looks like the two-box layout). The near box sits 20 cm below the stick's home tip (a 20 cm downward touch),
-the far box stands on a pedestal 20 cm in front of it along -x (a 20 cm forward touch).
+its virtual image beside it, so RGB looks like the two-box layout). The near box sits 20 cm
+below the stick's home tip (a 20 cm downward touch), the far box stands on a pedestal 20 cm in
+front of it along -x (a 20 cm forward touch).
 
 The mirror is modelled as a geometrically exact virtual image: the real box (and its pedestal)
 reflected through the mirror plane, in a geom group only the RGB-D camera draws, so RGB and
@@ -95,11 +96,11 @@ class Mirror(Scenario):
         if not self.has_mirror:
             return
         y_plane = wc.MIRROR_PLANE_Y_M
-        c = np.array(self.box_centers["box"])
+        real = np.array(self.box_centers["box"])
         self._add_box(
             spec,
             "box_virtual",
-            np.array([c[0], 2 * y_plane - c[1], c[2]]),
+            np.array([real[0], 2 * y_plane - real[1], real[2]]),
             groups.RGB_ONLY,
             collide=False,
         )

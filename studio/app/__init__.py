@@ -1,0 +1,1 @@
+"""The browser studio (viser): one module per tab; callbacks only change requested state."""

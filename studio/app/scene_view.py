@@ -1,0 +1,89 @@
+"""Mirror a MuJoCo world into viser's 3D scene: one frame per body, its geoms as meshes.
+
+Geoms are uploaded once (mesh geoms from the model's own vertex buffers, primitives through
+trimesh); afterwards only body poses are streamed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import mujoco
+import trimesh
+import viser
+
+from studio.sim import groups
+
+SHOWN_GROUPS = (groups.WORLD, groups.SLAVE_VISUAL, groups.MASTER_VISUAL, groups.RGB_ONLY)
+
+
+def geom_mesh(model: mujoco.MjModel, gid: int) -> trimesh.Trimesh | None:
+    kind, size = model.geom_type[gid], model.geom_size[gid]
+    G = mujoco.mjtGeom
+    if kind == G.mjGEOM_MESH:
+        mid = model.geom_dataid[gid]
+        v0, nv = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+        f0, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+        return trimesh.Trimesh(
+            model.mesh_vert[v0 : v0 + nv], model.mesh_face[f0 : f0 + nf], process=False
+        )
+    if kind == G.mjGEOM_BOX:
+        return trimesh.creation.box(extents=2 * size)
+    if kind == G.mjGEOM_CYLINDER:
+        return trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=32)
+    if kind == G.mjGEOM_CAPSULE:
+        return trimesh.creation.capsule(radius=size[0], height=2 * size[1], count=[16, 16])
+    if kind == G.mjGEOM_SPHERE:
+        return trimesh.creation.icosphere(radius=size[0], subdivisions=2)
+    if kind == G.mjGEOM_PLANE:
+        return trimesh.creation.box(extents=(2 * size[0], 2 * size[1], 0.001))
+    return None
+
+
+class SceneView:
+    """The bodies of `model` under `root` in the viser scene."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        model: mujoco.MjModel,
+        *,
+        root: str = "/world",
+        groups_shown: Iterable[int] = SHOWN_GROUPS,
+    ):
+        self.server, self.model, self.root = server, model, root
+        shown = set(groups_shown)
+        self._frames: dict[int, viser.FrameHandle] = {}
+        for gid in range(model.ngeom):
+            if model.geom_group[gid] not in shown or model.geom_rgba[gid][3] == 0:
+                continue
+            mesh = geom_mesh(model, gid)
+            if mesh is None:
+                continue
+            bid = int(model.geom_bodyid[gid])
+            if bid not in self._frames:
+                self._frames[bid] = server.scene.add_frame(f"{root}/body{bid}", show_axes=False)
+            rgba = model.geom_rgba[gid]
+            server.scene.add_mesh_simple(
+                f"{root}/body{bid}/geom{gid}",
+                mesh.vertices,
+                mesh.faces,
+                color=(int(rgba[0] * 255), int(rgba[1] * 255), int(rgba[2] * 255)),
+                opacity=float(rgba[3]) if rgba[3] < 1 else None,
+                position=model.geom_pos[gid],
+                wxyz=model.geom_quat[gid],
+            )
+
+    def update(self, data: mujoco.MjData) -> None:
+        with self.server.atomic():
+            for bid, frame in self._frames.items():
+                frame.position = data.xpos[bid]
+                frame.wxyz = data.xquat[bid]
+
+    def remove(self) -> None:
+        self.server.scene.remove_by_name(self.root) if hasattr(
+            self.server.scene, "remove_by_name"
+        ) else None
+        for frame in self._frames.values():
+            frame.remove()
+        self._frames.clear()

@@ -1,0 +1,1 @@
+"""Static front-end assets served by the studio (css, svg, legends)."""
