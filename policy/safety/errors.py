@@ -1,0 +1,20 @@
+"""The one error root of `policy.safety`.
+
+`SafetyFilter.step` never raises for bad *data* (NaN, oversized commands, infeasible QPs, solver
+failures): it stops and says so in its result. Errors are for misuse a caller must fix: wrong
+shapes, unknown names, invalid configuration.
+"""
+
+from __future__ import annotations
+
+
+class SafetyError(Exception):
+    """Root of every error raised by `policy.safety`."""
+
+
+class SafetyConfigError(SafetyError, ValueError):
+    """A configuration value, a solver or a sphere-model name is invalid."""
+
+
+class SafetyInputError(SafetyError, ValueError):
+    """An argument has the wrong shape or type (a programming error, not a sensor glitch)."""

@@ -1,0 +1,331 @@
+r"""The CBF-QP runtime safety filter (paper, "Safety Guarantee", eq. cbf_qp).
+
+At each control step, given the measured joints q and the policy's EE delta u_vla (6,) =
+(translation [m], axis-angle [rad]) of the TCP in the robot base frame, solve
+
+    dq_safe = argmin_dq  ||J(q) dq - u_vla||^2 + lambda ||dq||^2                      (cbf_qp)
+              s.t.  grad h_k(q)^T dq + gamma h_k(q) >= 0      for every active pair k
+                    q_min <= q + dq <= q_max,  |dq_j| <= max_joint_step
+
+J is the TCP's 6x7 geometric Jacobian (`kinematics`), h_k = d(sphere, primitive) - margin
+(`distance`). The gripper command (u_vla[6], if given) is decoupled and passes through.
+
+One row per (sphere, primitive) pair instead of the paper's single h_col = min_k h_k: the safe
+set {min_k h_k >= 0} = {h_k >= 0 for all k} is the same, but each h_k is smooth where the min
+switches pairs and is not. Pairs farther than `activation_distance_m` are left out; this is
+safe because every h_k is 1-Lipschitz in its sphere centre and a centre moves at most
+`lever_bound @ |dq|` for a joint step dq: a dropped pair with h_k above that bound stays
+positive, and one that is not gets added and the QP re-solved.
+
+Fast path: the nominal step dq_nominal = (J^T J + lambda I)^-1 J^T u_vla is the unconstrained
+optimum; when it satisfies every row it *is* the solution and no solver runs (it is returned
+exactly, so far from obstacles the filter is damped least-squares IK to machine precision).
+
+Failure modes, none of which raises: NaN/Inf or oversized u_vla (or non-finite q) -> zero
+motion, status stopped. Infeasible QP (e.g. already inside the unsafe set) -> fallback: the
+step closest to a recovery step along the violated rows' gradients, subject to "no violated pair
+gets deeper, no safe pair leaves its barrier, joints within their step" -- dq = 0 is always
+feasible, so it exists. Solver failure (or an inaccurate answer) -> stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.linalg.lapack import dposv
+
+from policy.safety.config import FilterConfig
+from policy.safety.distance import Environment
+from policy.safety.errors import SafetyInputError
+from policy.safety.kinematics import N_JOINTS, PandaKinematics
+from policy.safety.primitives import Primitive
+from policy.safety.qp import QpSolver, QpStatus, make_solver
+from policy.safety.result import FilterResult, FilterStatus
+from policy.safety.spheres import DEFAULT_SPHERES
+from policy.safety.workcells import workcell
+
+logger = logging.getLogger(__name__)
+
+_EMPTY_PAIRS = np.zeros((0, 2), dtype=int)
+_MAX_RESOLVES = 3
+
+
+class SafetyFilter:
+    """Filters EE deltas into safe joint displacements for one robot in one environment.
+
+    Not thread-safe (it owns pinocchio's data and the solver workspace): one per control loop.
+    """
+
+    def __init__(
+        self,
+        robot: PandaKinematics,
+        environment: Sequence[Primitive] | Environment,
+        config: FilterConfig | None = None,
+        *,
+        home_q: Sequence[float] | None = None,
+        solver: QpSolver | None = None,
+    ) -> None:
+        self.robot = robot
+        self.config = config or FilterConfig()
+        env = environment if isinstance(environment, Environment) else Environment(environment)
+        self._env = env
+        self._home_q = None if home_q is None else np.array(home_q, dtype=float)
+        if self._home_q is not None and self._home_q.shape != (N_JOINTS,):
+            raise SafetyInputError(f"home_q must have {N_JOINTS} joints, got {self._home_q.shape}")
+        self._solver = solver or make_solver(
+            self.config.solver, n=N_JOINTS, max_rows=2 * self.config.max_constraints
+        )
+        m = self.config.joint_limit_margin_rad
+        self._q_min = robot.q_min_rad + m
+        self._q_max = robot.q_max_rad - m
+        self._radii = robot.spheres.radii_m
+        self._lever = robot.lever_bound_m
+        self._lambda_I = self.config.damping * np.eye(N_JOINTS)
+        self._n_prims = len(env)
+        self._max_t2 = self.config.max_translation_m**2
+        self._max_r2 = self.config.max_rotation_rad**2
+
+    @classmethod
+    def for_scenario(
+        cls,
+        name: str,
+        *,
+        distractor_present: bool = False,
+        mirror_present: bool = False,
+        config: FilterConfig | None = None,
+        spheres: str = DEFAULT_SPHERES,
+    ) -> SafetyFilter:
+        """The filter of a studio scenario (`hot_cold`, `buried`, `mirror`) and its variant."""
+        wc = workcell(name, distractor_present=distractor_present, mirror_present=mirror_present)
+        robot = PandaKinematics.for_end_effector(wc.end_effector, spheres=spheres)
+        return cls(robot, wc.primitives, config, home_q=wc.home_q)
+
+    @property
+    def environment(self) -> list[dict[str, Any]]:
+        """The modelled primitives as plain data (kind, pose in the base frame, dimensions)."""
+        return self._env.as_dicts()
+
+    @property
+    def primitives(self) -> tuple[Primitive, ...]:
+        return self._env.primitives
+
+    @property
+    def home_q(self) -> np.ndarray | None:
+        """The scenario's initial joint configuration [rad] (a copy), if known."""
+        return None if self._home_q is None else self._home_q.copy()
+
+    @property
+    def solver_name(self) -> str:
+        return self._solver.name
+
+    def barrier_values(self, q_rad: np.ndarray) -> np.ndarray:
+        """h (S, P) [m] of every sphere-primitive pair at q (for checks from outside)."""
+        state = self.robot.evaluate(np.asarray(q_rad, dtype=float))
+        d = self._env.distances(state.centers_base_m, self._radii)
+        return d - self.config.margin_m
+
+    def step(self, q: np.ndarray, u_vla: np.ndarray) -> FilterResult:
+        """Filter one command: q (7,) [rad], u_vla (6,) or (7,) with the gripper last."""
+        t0 = time.perf_counter()
+        q = np.asarray(q, dtype=float)
+        u = np.asarray(u_vla, dtype=float)
+        if q.shape != (N_JOINTS,):
+            raise SafetyInputError(f"q must have shape (7,), got {q.shape}")
+        if u.shape not in ((6,), (7,)):
+            raise SafetyInputError(f"u_vla must have shape (6,) or (7,), got {u.shape}")
+        gripper = float(u[6]) if len(u) == 7 else None
+        u6 = u[:6]
+        cfg = self.config
+        # Squared norms are finite iff every entry is (an overflow is oversized anyway).
+        q2, t2, r2 = float(q @ q), float(u6[:3] @ u6[:3]), float(u6[3:] @ u6[3:])
+        if not (math.isfinite(q2) and math.isfinite(t2) and math.isfinite(r2)):
+            return self._stopped(t0, "non_finite_input", gripper)
+        if t2 > self._max_t2 or r2 > self._max_r2:
+            return self._stopped(t0, "oversized_input", gripper)
+
+        state = self.robot.evaluate(q)
+        J = state.J_tcp
+        H = J.T @ J + self._lambda_I
+        g = J.T @ u6
+        _, dq_nom, info = dposv(H, g)  # H is symmetric positive definite (damping > 0)
+        if info != 0:
+            return self._stopped(t0, "solver_failure", gripper)
+        step = cfg.max_joint_step_rad
+        lb = np.minimum(np.maximum(self._q_min - q, -step), step)
+        ub = np.minimum(np.maximum(self._q_max - q, -step), step)
+
+        centers = state.centers_base_m
+        h = (self._env.distances(centers, self._radii) - cfg.margin_m).ravel()
+        active = np.flatnonzero(h < cfg.activation_distance_m)
+        truncated = len(active) > cfg.max_constraints
+        if truncated:
+            keep = np.argpartition(h[active], cfg.max_constraints - 1)[: cfg.max_constraints]
+            active = np.sort(active[keep])
+
+        solve_us = 0.0
+        dq: np.ndarray | None
+        for _ in range(_MAX_RESOLVES):
+            status, reason = FilterStatus.SOLVED, ""
+            grad = self._env.gradients(centers, active)
+            A = self.robot.cbf_rows(state, active // self._n_prims, grad)
+            lower = -cfg.gamma * h[active]
+            if self._feasible(dq_nom, A, lower, lb, ub):
+                dq = dq_nom
+            else:
+                sol = self._solver.solve(H, -g, A, lower, lb, ub)
+                solve_us += sol.solve_time_us
+                dq = self._checked(sol.x, A, lower, lb, ub)
+                if sol.status is QpStatus.INFEASIBLE:
+                    dq, solve_us = self._fallback(q, h[active], A, lb, ub, solve_us)
+                    status, reason = FilterStatus.FALLBACK, "infeasible"
+                if dq is None:
+                    why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
+                    return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
+            missing = self._at_risk(h, active, dq, truncated)
+            if len(missing) == 0:
+                return self._result(
+                    t0, status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper
+                )
+            active, truncated = np.union1d(active, missing), True
+            if len(active) > 2 * cfg.max_constraints:
+                break
+        return self._stopped(t0, "too_many_constraints", gripper, dq_nom, J, h, active, solve_us)
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _feasible(
+        self, dq: np.ndarray, A: np.ndarray, lower: np.ndarray, lb: np.ndarray, ub: np.ndarray
+    ) -> bool:
+        return bool(
+            np.all(dq >= lb) and np.all(dq <= ub) and (len(A) == 0 or np.all(A @ dq >= lower))
+        )
+
+    def _checked(
+        self,
+        x: np.ndarray | None,
+        A: np.ndarray,
+        lower: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+    ) -> np.ndarray | None:
+        """The solver's answer clipped to the joint bounds, or None if it violates a row."""
+        if x is None or not np.all(np.isfinite(x)):
+            return None
+        tol = self.config.feasibility_tol
+        if np.any(x < lb - tol) or np.any(x > ub + tol):
+            return None
+        x = np.clip(x, lb, ub)
+        if len(A) and np.any(A @ x < lower - tol):
+            return None
+        return x
+
+    def _at_risk(
+        self, h: np.ndarray, active: np.ndarray, dq: np.ndarray, truncated: bool
+    ) -> np.ndarray:
+        """Dropped pairs whose h could reach 0 within step dq (1-Lipschitz bound)."""
+        reach = self._lever @ np.abs(dq)  # (S,) max centre displacement [m]
+        if not truncated and reach.max() < self.config.activation_distance_m:
+            return _EMPTY_PAIRS[:, 0]  # every dropped pair has h >= activation > reach
+        risky = np.flatnonzero(h <= np.repeat(reach, self._n_prims))
+        return np.setdiff1d(risky, active, assume_unique=True)
+
+    def _fallback(
+        self,
+        q: np.ndarray,
+        h_active: np.ndarray,
+        A: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        solve_us: float,
+    ) -> tuple[np.ndarray | None, float]:
+        """Recover along the violated rows' gradients without making any pair worse."""
+        cfg = self.config
+        violated = h_active < 0.0
+        norms2 = np.maximum((A * A).sum(axis=1), 1e-12)
+        w = np.where(violated, cfg.gamma * -h_active / norms2, 0.0)
+        target = w @ A + cfg.gamma * (np.clip(q, self._q_min, self._q_max) - q)
+        lower = np.where(violated, 0.0, -cfg.gamma * h_active)
+        lb_f, ub_f = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
+        sol = self._solver.solve(np.eye(N_JOINTS), -target, A, lower, lb_f, ub_f)
+        solve_us += sol.solve_time_us
+        if sol.status is not QpStatus.OPTIMAL:
+            return None, solve_us
+        logger.debug("safety filter fallback: %d violated pairs", int(violated.sum()))
+        return self._checked(sol.x, A, lower, lb_f, ub_f), solve_us
+
+    def _result(
+        self,
+        t0: float,
+        status: FilterStatus,
+        reason: str,
+        dq: np.ndarray,
+        dq_nom: np.ndarray,
+        J: np.ndarray,
+        h: np.ndarray,
+        active: np.ndarray,
+        A: np.ndarray | None,
+        lower: np.ndarray | None,
+        solve_us: float,
+        gripper: float | None,
+    ) -> FilterResult:
+        diff = dq - dq_nom
+        gap = math.sqrt(float(diff @ diff))
+        if A is not None and lower is not None and len(A):
+            binding = A @ dq - lower <= 1e-6
+        else:
+            binding = np.zeros(len(active), dtype=bool)
+        return FilterResult(
+            status=status,
+            reason=reason,
+            dq_safe=dq,
+            dq_nominal=dq_nom,
+            ee_delta_safe=J @ dq,
+            ee_delta_nominal=J @ dq_nom,
+            intervened=gap > self.config.intervention_tol_rad or status is not FilterStatus.SOLVED,
+            intervention_rad=gap,
+            h_min_m=float(h.min()) if len(h) else float("inf"),
+            active_pairs=np.divmod(active, self._n_prims),
+            active_h_m=h[active],
+            active_binding=binding,
+            solve_time_us=solve_us,
+            step_time_us=(time.perf_counter() - t0) * 1e6,
+            gripper=gripper,
+            sphere_names=self.robot.spheres.names,
+            primitive_names=self._env.names,
+        )
+
+    def _stopped(
+        self,
+        t0: float,
+        reason: str,
+        gripper: float | None,
+        dq_nom: np.ndarray | None = None,
+        J: np.ndarray | None = None,
+        h: np.ndarray | None = None,
+        active: np.ndarray | None = None,
+        solve_us: float = 0.0,
+    ) -> FilterResult:
+        logger.debug("safety filter stopped: %s", reason)
+        dq_nom = np.zeros(N_JOINTS) if dq_nom is None else dq_nom
+        J = np.zeros((6, N_JOINTS)) if J is None else J
+        h = np.full(1, np.nan) if h is None else h
+        active = _EMPTY_PAIRS[:, 0] if active is None else active
+        return self._result(
+            t0,
+            FilterStatus.STOPPED,
+            reason,
+            np.zeros(N_JOINTS),
+            dq_nom,
+            J,
+            h,
+            active,
+            None,
+            None,
+            solve_us,
+            gripper,
+        )
