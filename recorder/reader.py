@@ -209,6 +209,11 @@ class EpisodeReader:
 
         k, intervened = 0, False
         period = 1e9 / rate_hz
+        if topics.SAFETY_FILTER in self.topics:  # frame 0 covers (t0 - period, t0] like the rest
+            schema = self._schema_of[topics.SAFETY_FILTER]
+            for _, t_ns, data in self.iter_raw([topics.SAFETY_FILTER], t0 - int(period) + 1, t0):
+                s = codec.decode(schema, t_ns, data)
+                intervened |= isinstance(s, SafetySample) and s.intervened
 
         def frame(t_k: int) -> AlignedFrame:
             images = {}

@@ -13,9 +13,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from recorder import topics
+from recorder.metadata import EpisodeMeta
 from recorder.recorder import Recorder
 
 MS = 1_000_000
+
+
+def example_meta(**overrides: object) -> EpisodeMeta:
+    """A plausible teleop episode's metadata; keyword arguments override fields."""
+    fields: dict[str, object] = {
+        "scenario": "hot_cold",
+        "prompt": "pick up the hot cup",
+        "seed": 7,
+        "lighting": "dim",
+        "operator": "scripted",
+        "software_version": "test",
+        "initial_objects": {
+            "hot_cup": {"T_world_object": [[1, 0, 0, 0.5]], "temperature_c": 60.0},
+        },
+    }
+    fields.update(overrides)
+    return EpisodeMeta(**fields)  # type: ignore[arg-type]
 
 
 @dataclass

@@ -1,0 +1,125 @@
+"""The episode file as the mcap library itself (and so Foxglove) reads it."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Callable
+
+from google.protobuf import descriptor_pool, message_factory
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from mcap.reader import make_reader
+
+from recorder import topics
+from recorder.recorder import EpisodeSummary
+
+MakeEpisode = Callable[..., EpisodeSummary]
+
+NATIVE = {topics.MASTER_JOINT_STATES, topics.SLAVE_JOINT_COMMANDS, topics.SLAVE_JOINT_STATES}
+CONTRACT_TOPICS = {
+    *NATIVE,
+    topics.CAMERA_RGB,
+    topics.CAMERA_THERMAL,
+    topics.CAMERA_DEPTH,
+    topics.THERMAL_TEMPERATURE,
+    topics.DEPTH_METERS,
+    topics.ACTION,
+    topics.TF,
+    topics.CALIBRATION_RGBD,
+    topics.CALIBRATION_THERMAL,
+}
+
+
+def _summary(path):  # type: ignore[no-untyped-def]
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        return reader.get_summary(), list(reader.iter_metadata())
+
+
+def test_episode_has_every_contract_topic_with_foxglove_schemas(make_episode: MakeEpisode) -> None:
+    ep = make_episode(1.0, safety=True)
+    summary, _ = _summary(ep.path)
+    by_topic = {ch.topic: ch for ch in summary.channels.values()}
+    assert set(by_topic) == CONTRACT_TOPICS | {topics.SAFETY_FILTER}
+    for topic, ch in by_topic.items():
+        schema = summary.schemas[ch.schema_id]
+        expected_name, expected_encoding = topics.TOPIC_SCHEMAS[topic]
+        assert (schema.name, ch.message_encoding) == (expected_name, expected_encoding)
+        assert schema.encoding == ("protobuf" if expected_encoding == "protobuf" else "jsonschema")
+    assert summary.schemas[by_topic[topics.CAMERA_RGB].schema_id].name == "foxglove.CompressedImage"
+    assert summary.schemas[by_topic[topics.DEPTH_METERS].schema_id].name == "foxglove.RawImage"
+    assert summary.schemas[by_topic[topics.TF].schema_id].name == "foxglove.FrameTransforms"
+
+
+def test_teleop_episode_has_no_safety_topic(make_episode: MakeEpisode) -> None:
+    summary, _ = _summary(make_episode(0.5).path)
+    assert {ch.topic for ch in summary.channels.values()} == CONTRACT_TOPICS
+
+
+def test_native_rates_are_exact_per_simulated_second(make_episode: MakeEpisode) -> None:
+    ep = make_episode(2.0)
+    per_second: dict[tuple[str, int], int] = defaultdict(int)
+    with open(ep.path, "rb") as f:
+        for _, ch, msg in make_reader(f).iter_messages(topics=sorted(NATIVE)):
+            per_second[(ch.topic, msg.log_time // 1_000_000_000)] += 1
+    for second in (0, 1):
+        assert per_second[(topics.MASTER_JOINT_STATES, second)] == 500
+        assert per_second[(topics.SLAVE_JOINT_COMMANDS, second)] == 1000
+        assert per_second[(topics.SLAVE_JOINT_STATES, second)] == 1000
+    assert ep.messages[topics.CAMERA_RGB] == 60  # 30 Hz
+
+
+def test_log_times_never_decrease_per_topic(make_episode: MakeEpisode) -> None:
+    ep = make_episode(1.5)
+    last: dict[str, int] = {}
+    with open(ep.path, "rb") as f:
+        for _, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+            assert msg.log_time >= last.get(ch.topic, 0)
+            assert msg.publish_time == msg.log_time
+            last[ch.topic] = msg.log_time
+    assert last[topics.SLAVE_JOINT_STATES] == 1_499_000_000
+
+
+def test_episode_metadata_record_names_the_conditions(make_episode: MakeEpisode) -> None:
+    ep = make_episode(0.3, variant="thermal", checkpoint="ckpt/step_1000.pt")
+    _, metadata = _summary(ep.path)
+    (episode,) = [m for m in metadata if m.name == "episode"]
+    rec = episode.metadata
+    assert rec["scenario"] == "hot_cold" and rec["prompt"] == "pick up the hot cup"
+    assert rec["seed"] == "7" and rec["lighting"] == "dim" and rec["operator"] == "scripted"
+    assert rec["variant"] == "thermal" and rec["checkpoint"] == "ckpt/step_1000.pt"
+    assert rec["start_time"] and rec["end_effector"] and "software_version" in rec
+    assert json.loads(rec["initial_objects"])["hot_cup"]["temperature_c"] == 60
+
+
+def test_chunks_are_zstd_indexed_and_at_most_half_a_second(make_episode: MakeEpisode) -> None:
+    summary, _ = _summary(make_episode(2.0).path)
+    assert len(summary.chunk_indexes) >= 4
+    for ci in summary.chunk_indexes:
+        assert ci.compression == "zstd"
+        assert ci.message_index_offsets
+        assert ci.message_end_time - ci.message_start_time <= 500_000_000
+
+
+def test_protobuf_payloads_decode_from_the_schema_in_the_file(make_episode: MakeEpisode) -> None:
+    """What Foxglove does: build the message class from the file's descriptor set."""
+    ep = make_episode(0.2)
+    seen = set()
+    with open(ep.path, "rb") as f:
+        for schema, ch, msg in make_reader(f).iter_messages():
+            if schema is None or schema.encoding != "protobuf" or ch.topic in seen:
+                continue
+            seen.add(ch.topic)
+            pool = descriptor_pool.DescriptorPool()
+            for fd in FileDescriptorSet.FromString(schema.data).file:
+                pool.Add(fd)
+            cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            decoded = cls.FromString(msg.data)
+            if ch.topic == topics.SLAVE_JOINT_STATES:
+                assert [j.name for j in decoded.joints][-1] == "gripper"
+                assert len(decoded.joints) == 8 and decoded.joints[0].HasField("effort")
+            if ch.topic == topics.CAMERA_RGB:
+                assert decoded.format == "jpeg" and decoded.frame_id == "rgbd_camera"
+            if ch.topic == topics.DEPTH_METERS:
+                assert decoded.encoding == "32FC1" and decoded.step == 4 * decoded.width
+    assert topics.CALIBRATION_THERMAL in seen and topics.TF in seen
