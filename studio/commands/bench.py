@@ -14,6 +14,7 @@ BENCHES: dict[str, str] = {
     "sim": "studio.sim.bench:bench_sim",
     "filter": "policy.safety.bench:bench_filter",
     "record": "recorder.bench:bench_record",
+    "policy": "policy.bench:bench_policy",
 }
 
 

@@ -1,0 +1,227 @@
+"""Typed configuration of the learned policy: modality variants, model, training and presets.
+
+Nothing here imports torch: configs are plain frozen dataclasses validated in `__post_init__`,
+so the CLI can reject a bad value before any heavy import.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class PolicyError(ValueError):
+    """A bad input or checkpoint the user can fix; the message says what was wrong and what fits."""
+
+
+# View keys in token order; the token layout never changes between variants.
+RGB, THERMAL, DEPTH = "rgb", "thermal", "depth"
+VIEW_KEYS: tuple[str, ...] = (RGB, THERMAL, DEPTH)
+PROMPT, STATE = "prompt", "state"
+
+# Modality variants (the paper's ablation): a view not listed is fed as a zero image.
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "rgb": (RGB,),
+    "rgbd": (RGB, DEPTH),
+    "rgbt": (RGB, THERMAL),
+    "rgbtd": (RGB, THERMAL, DEPTH),
+}
+# Backbones by name; the builders (and their torch / transformers imports) live in backbones.py.
+VISION_BACKBONES: tuple[str, ...] = ("vit", "cnn", "hf")
+TEXT_ENCODERS: tuple[str, ...] = ("minilm", "hash")
+
+OBS_IMAGE_SIZE = 224  # [px] the observation contract: three 224x224x3 uint8 views
+STATE_DIM = 8  # 7 slave joint positions [rad] + gripper opening (0 open .. 1 closed)
+ACTION_DIM = 7  # EE translation delta [m] (3), axis-angle delta [rad] (3), gripper 0/1
+
+
+def view_mask(variant: str) -> tuple[bool, ...]:
+    """Which of VIEW_KEYS are enabled for `variant` (disabled views become zero images)."""
+    if variant not in VARIANTS:
+        raise PolicyError(f"Unknown variant {variant!r}; available: {sorted(VARIANTS)}")
+    return tuple(key in VARIANTS[variant] for key in VIEW_KEYS)
+
+
+def _positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not value > 0:
+            raise PolicyError(f"{type(obj).__name__}.{name} must be > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture: shared vision encoder over three views, frozen text encoder, DiT head."""
+
+    variant: str = "rgbtd"
+    # Vision: images are resized from the 224 px observation to `image_size` before encoding.
+    image_size: int = 224
+    backbone: str = "vit"
+    backbone_path: str | None = None  # local directory of a `transformers` vision tower ("hf")
+    patch_size: int = 16
+    vision_dim: int = 384
+    vision_depth: int = 6
+    vision_heads: int = 6
+    # Language: pooled sentence embedding -> one token.
+    text_encoder: str = "minilm"
+    text_dim: int = 384
+    # Action head: a DiT over [state token, horizon action tokens] cross-attending to VL tokens.
+    dit_dim: int = 512
+    dit_depth: int = 16
+    dit_heads: int = 8
+    mlp_ratio: int = 4
+    horizon: int = 16
+    flow_steps: int = 4  # Euler steps at inference
+    state_dim: int = STATE_DIM
+    action_dim: int = ACTION_DIM
+
+    def __post_init__(self) -> None:
+        view_mask(self.variant)
+        if self.backbone not in VISION_BACKBONES:
+            raise PolicyError(
+                f"Unknown backbone {self.backbone!r}; available: {list(VISION_BACKBONES)}"
+            )
+        if self.backbone == "hf" and not self.backbone_path:
+            raise PolicyError("backbone 'hf' needs backbone_path (a local model directory)")
+        if self.text_encoder not in TEXT_ENCODERS:
+            raise PolicyError(
+                f"Unknown text encoder {self.text_encoder!r}; available: {list(TEXT_ENCODERS)}"
+            )
+        _positive(self, "image_size", "patch_size", "vision_dim", "vision_depth", "text_dim")
+        _positive(self, "dit_dim", "dit_depth", "horizon", "flow_steps", "mlp_ratio")
+        if self.backbone == "vit" and self.image_size % self.patch_size:
+            raise PolicyError(
+                f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}"
+            )
+        if self.backbone == "cnn" and self.image_size % 8:
+            raise PolicyError(
+                f"cnn backbone needs image_size divisible by 8, got {self.image_size}"
+            )
+        for dim, heads in (("vision_dim", "vision_heads"), ("dit_dim", "dit_heads")):
+            if getattr(self, dim) % getattr(self, heads):
+                raise PolicyError(
+                    f"{dim} {getattr(self, dim)} is not divisible by {heads} {getattr(self, heads)}"
+                )
+        if (self.state_dim, self.action_dim) != (STATE_DIM, ACTION_DIM):
+            raise PolicyError(
+                f"state_dim/action_dim are fixed by the contract at {STATE_DIM}/{ACTION_DIM}, "
+                f"got {self.state_dim}/{self.action_dim}"
+            )
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimiser and schedule; defaults are the paper's (AdamW, 3e-5 cosine, 5% warm-up)."""
+
+    steps: int = 5000  # optimiser steps
+    batch_size: int = 16  # per process, per micro-step
+    grad_accum: int = 8
+    lr: float = 3e-5
+    betas: tuple[float, float] = (0.95, 0.999)
+    eps: float = 1e-8
+    weight_decay: float = 1e-4
+    warmup_frac: float = 0.05
+    grad_clip: float = 1.0
+    seed: int = 0
+    log_every: int = 10
+    checkpoint_every: int = 500
+    keep_checkpoints: int = 2
+    mixed_precision: bool = True  # bf16 autocast + TF32 where the device supports them
+
+    def __post_init__(self) -> None:
+        _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")
+        _positive(self, "checkpoint_every", "keep_checkpoints")
+        if not 0.0 <= self.warmup_frac < 1.0:
+            raise PolicyError(f"warmup_frac must be in [0, 1), got {self.warmup_frac!r}")
+        if not all(0.0 <= b < 1.0 for b in self.betas) or len(self.betas) != 2:
+            raise PolicyError(f"betas must be two numbers in [0, 1), got {self.betas!r}")
+        if self.weight_decay < 0 or self.eps <= 0 or self.grad_clip < 0:
+            raise PolicyError(
+                f"need weight_decay >= 0, eps > 0, grad_clip >= 0; got "
+                f"{self.weight_decay!r}, {self.eps!r}, {self.grad_clip!r}"
+            )
+
+    @property
+    def warmup_steps(self) -> int:
+        return int(round(self.warmup_frac * self.steps))
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What a training run is: the model and its optimisation."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
+        try:
+            train = dict(data["train"])
+            train["betas"] = tuple(train["betas"])
+            return cls(model=ModelConfig(**data["model"]), train=TrainConfig(**train))
+        except (KeyError, TypeError) as exc:
+            raise PolicyError(
+                f"not a run config ({exc}); expected keys 'model' and 'train'"
+            ) from exc
+
+
+# `cpu` trains from scratch on 2 cores in minutes: 64 px views, a 2-layer ViT and a 4-layer DiT.
+# Its lr is 1e-3 rather than the paper's 3e-5 because the paper fine-tunes a pretrained head for
+# 5000 steps at batch 128, while this model starts from random weights and gets ~1500 steps at
+# batch 32; at 3e-5 it barely leaves its initialisation in that budget.
+PRESETS: dict[str, RunConfig] = {
+    "paper": RunConfig(),
+    "cpu": RunConfig(
+        model=ModelConfig(
+            image_size=64,
+            patch_size=8,
+            vision_dim=128,
+            vision_depth=2,
+            vision_heads=4,
+            dit_dim=128,
+            dit_depth=4,
+            dit_heads=4,
+        ),
+        train=TrainConfig(
+            steps=1500, batch_size=32, grad_accum=1, lr=1e-3, log_every=10, checkpoint_every=250
+        ),
+    ),
+    # For tests and smoke runs only: trains in seconds, learns little.
+    "tiny": RunConfig(
+        model=ModelConfig(
+            image_size=32,
+            patch_size=8,
+            vision_dim=32,
+            vision_depth=1,
+            vision_heads=2,
+            text_encoder="hash",
+            dit_dim=32,
+            dit_depth=2,
+            dit_heads=2,
+            mlp_ratio=2,
+            horizon=4,
+        ),
+        train=TrainConfig(
+            steps=200, batch_size=8, grad_accum=1, lr=3e-3, log_every=5, checkpoint_every=50
+        ),
+    ),
+}
+
+
+def preset(name: str, *, model: Mapping[str, Any] | None = None, **train: Any) -> RunConfig:
+    """`PRESETS[name]` with model fields from `model` and train fields from keywords replaced."""
+    if name not in PRESETS:
+        raise PolicyError(f"Unknown preset {name!r}; available: {sorted(PRESETS)}")
+    base = PRESETS[name]
+    try:
+        return RunConfig(
+            model=dataclasses.replace(base.model, **(model or {})),
+            train=dataclasses.replace(base.train, **train),
+        )
+    except TypeError as exc:
+        raise PolicyError(f"bad override for preset {name!r}: {exc}") from exc

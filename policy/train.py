@@ -1,0 +1,254 @@
+"""The trainer: flow-matching fine-tuning of the action head on an `EpisodeSource`.
+
+`train(config, source, run_dir, on_event=...)` runs in its own process (`safenight train`),
+reports progress as JSON-able dicts (also appended to `run_dir/progress.jsonl`), checkpoints
+atomically every `checkpoint_every` steps and when stopped, resumes from the newest checkpoint of
+`run_dir`, and stops cleanly (with a checkpoint) when `stop` is set or SIGTERM arrives.
+
+Reproducible on CPU: every micro-batch draws its samples, augmentation and flow noise from
+generators seeded by (seed, step, micro-step, rank), so a resumed run matches an uninterrupted one
+bit for bit. Under `torchrun` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
+and rank 0 alone writes; the effective batch is batch_size x grad_accum x world size.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from policy.backbones import PromptCache
+from policy.config import PolicyError, RunConfig, TrainConfig
+from policy.data import EpisodeSource, Normalizer, collate
+from policy.inference import checkpoint_paths, load_checkpoint, load_model_state, model_state
+from policy.inference import save_checkpoint as _save
+from policy.model import VLAModel
+
+log = logging.getLogger(__name__)
+
+Event = dict[str, Any]
+PROGRESS_FILE = "progress.jsonl"
+
+
+def lr_factor(step: int, cfg: TrainConfig) -> float:
+    """Multiplier of cfg.lr at optimiser step `step`: linear warm-up, then cosine decay to 0."""
+    warm = cfg.warmup_steps
+    if step < warm:
+        return (step + 1) / warm
+    progress = (step - warm) / max(1, cfg.steps - warm)
+    return 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
+
+
+def resolve_device(name: str) -> torch.device:
+    """`auto` -> cuda if available else cpu; anything else as torch spells it."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except RuntimeError as exc:
+        raise PolicyError(f"Unknown device {name!r}; use auto, cpu, cuda or cuda:N") from exc
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise PolicyError(f"device {name!r} asked for but CUDA is not available; use auto or cpu")
+    return device
+
+
+def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
+    """(rank, world size, device) and the process group when run under torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world == 1:
+        return 0, 1, device
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if device.type == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(device)
+    return dist.get_rank(), world, device
+
+
+@contextlib.contextmanager
+def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _comparable(cfg: RunConfig) -> dict[str, Any]:
+    data = cfg.to_dict()
+    for key in ("log_every", "checkpoint_every", "keep_checkpoints"):
+        data["train"].pop(key)  # bookkeeping only: may change on resume
+    return data
+
+
+def train(
+    config: RunConfig,
+    source: EpisodeSource,
+    run_dir: str | Path,
+    *,
+    device: str = "auto",
+    on_event: Callable[[Event], None] | None = None,
+    stop: threading.Event | None = None,
+) -> Path:
+    """Train (or resume) the run in `run_dir`; returns the newest checkpoint's path."""
+    cfg, mcfg, run_dir = config.train, config.model, Path(run_dir)
+    if source.horizon != mcfg.horizon:
+        raise PolicyError(
+            f"source chunks {source.horizon} actions, model horizon is {mcfg.horizon}"
+        )
+    if len(source) == 0:
+        raise PolicyError("the episode source has no samples to train on")
+    rank, world, dev = _distributed(resolve_device(device))
+    stop = stop or threading.Event()
+    resume = load_checkpoint(run_dir) if checkpoint_paths(run_dir) else None
+    if resume is not None and _comparable(RunConfig.from_dict(resume["config"])) != _comparable(
+        config
+    ):
+        raise PolicyError(
+            f"{str(run_dir)!r} holds a run with another config; resume it with the same "
+            "variant / preset / steps, or pass a new --out"
+        )
+
+    torch.manual_seed(cfg.seed)
+    model = VLAModel(mcfg)
+    if resume is not None:
+        load_model_state(model, resume["model"], repr(str(run_dir)))
+        prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim, resume["prompts"])
+        state_norm, action_norm = (Normalizer(**resume[k]) for k in ("state_norm", "action_norm"))
+    else:
+        prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim)
+        low = source.low_dim()
+        state_norm, action_norm = Normalizer.fit(low.states), Normalizer.fit(low.actions)
+    prompts.add(source.prompts())
+    model.to(dev).train()
+    params = model.trainable_parameters()
+    opt = torch.optim.AdamW(
+        params, lr=cfg.lr, betas=cfg.betas, eps=cfg.eps, weight_decay=cfg.weight_decay
+    )
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, cfg))
+    if resume is not None:
+        opt.load_state_dict(resume["optimizer"])
+        sched.load_state_dict(resume["scheduler"])
+    start = int(resume["step"]) if resume is not None else 0
+
+    amp = cfg.mixed_precision and dev.type == "cuda" and torch.cuda.is_bf16_supported()
+    if cfg.mixed_precision and dev.type == "cuda":
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
+    net: torch.nn.Module = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None)
+
+    progress = run_dir / PROGRESS_FILE
+
+    def emit(event: Event) -> None:
+        if rank != 0:
+            return
+        with progress.open("a") as f:
+            f.write(json.dumps(event) + "\n")
+        if on_event is not None:
+            on_event(event)
+
+    def checkpoint(step: int) -> Path:
+        payload = {
+            "config": config.to_dict(),
+            "variant": mcfg.variant,
+            "model": model_state(model),
+            "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(),
+            "state_norm": state_norm.state(),
+            "action_norm": action_norm.state(),
+            "prompts": prompts.state(),
+        }
+        path = _save(run_dir, step, payload, cfg.keep_checkpoints)
+        emit({"event": "checkpoint", "step": step, "path": str(path)})
+        return path
+
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    n_total = sum(p.numel() for p in model.parameters())
+    emit(
+        {
+            "event": "start",
+            "step": start,
+            "steps": cfg.steps,
+            "variant": mcfg.variant,
+            "device": str(dev),
+            "world_size": world,
+            "params": {"total": n_total, "trainable": sum(p.numel() for p in params)},
+            "samples": len(source),
+        }
+    )
+    per_step = cfg.batch_size * cfg.grad_accum * world
+    window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
+    step = saved_step = start
+    with _sigterm_sets(stop):
+        while step < cfg.steps and not stop.is_set():
+            opt.zero_grad(set_to_none=True)
+            for micro in range(cfg.grad_accum):
+                key = [cfg.seed, step, micro, rank]
+                rng = np.random.default_rng(key)
+                idx = rng.integers(0, len(source), size=cfg.batch_size)
+                batch = collate(
+                    [source[int(i)] for i in idx],
+                    image_size=mcfg.image_size,
+                    prompts=prompts,
+                    state_norm=state_norm,
+                    action_norm=action_norm,
+                    rng=rng,
+                ).to(dev)
+                gen = torch.Generator(device=dev).manual_seed(int(rng.integers(2**62)))
+                sync = micro == cfg.grad_accum - 1 or world == 1
+                ctx = contextlib.nullcontext() if sync else net.no_sync()  # type: ignore[operator]
+                with ctx, torch.autocast(dev.type, dtype=torch.bfloat16, enabled=amp):
+                    loss = net(*batch, generator=gen) / cfg.grad_accum
+                loss.backward()
+                window_loss += float(loss.detach())
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            lr = opt.param_groups[0]["lr"]
+            opt.step()
+            sched.step()
+            step, window_steps = step + 1, window_steps + 1
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                now = time.perf_counter()
+                rate = window_steps * per_step / max(now - window_t0, 1e-9)
+                emit(
+                    {
+                        "event": "step",
+                        "step": step,
+                        "loss": window_loss / window_steps,
+                        "lr": lr,
+                        "samples_per_s": rate,
+                        "eta_s": (cfg.steps - step) * per_step / rate,
+                        "elapsed_s": now - t_start,
+                    }
+                )
+                window_loss, window_t0, window_steps = 0.0, now, 0
+            if rank == 0 and (step % cfg.checkpoint_every == 0 or step == cfg.steps):
+                checkpoint(step)
+                saved_step = step
+        if rank == 0 and step != saved_step:
+            checkpoint(step)
+    emit({"event": "stopped" if step < cfg.steps else "done", "step": step})
+    paths = checkpoint_paths(run_dir)
+    return paths[-1] if paths else run_dir

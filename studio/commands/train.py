@@ -1,0 +1,58 @@
+"""`safenight train DATA_DIR --variant rgbtd --preset cpu --steps N --out RUN_DIR`.
+
+Runs the trainer in this process and prints its progress as JSON lines (one object per line:
+`start`, `step` with loss / lr / samples_per_s / eta_s, `checkpoint`, then `done` or `stopped`);
+the same lines go to RUN_DIR/progress.jsonl. Re-running with the same --out resumes from the
+newest checkpoint; SIGTERM stops after the current step with a checkpoint. Under
+`torchrun --nproc_per_node=N -m studio.cli train ...` it trains with DDP (docs/training.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from studio.errors import StudioError
+
+VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")  # mirrors policy.config.VARIANTS (no torch at parse)
+PRESETS = ("cpu", "paper", "tiny")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("train", help="fine-tune the policy; prints JSON-lines progress")
+    p.add_argument("data", metavar="DATA_DIR", help="recorded episodes, or synthetic[:EPISODES]")
+    p.add_argument("--variant", default="rgbtd", choices=VARIANTS, help="modalities fed")
+    p.add_argument("--preset", default="cpu", choices=PRESETS, help="model size and schedule")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (preset default)")
+    p.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (resumes)")
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
+    p.add_argument("--seed", type=int, default=None, help="seed (preset default 0)")
+    p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn or hf")
+    p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from policy.config import preset
+    from policy.data import open_source
+    from policy.train import train
+
+    model: dict[str, Any] = {"variant": args.variant}
+    if args.backbone is not None:
+        model["backbone"] = args.backbone
+    if args.backbone_path is not None:
+        model["backbone_path"] = args.backbone_path
+    overrides = {k: v for k, v in (("steps", args.steps), ("seed", args.seed)) if v is not None}
+    config = preset(args.preset, model=model, **overrides)
+    try:
+        source = open_source(args.data, horizon=config.model.horizon, seed=config.train.seed)
+    except NotImplementedError as exc:
+        raise StudioError(str(exc)) from exc
+    # The trainer reports on rank 0 only, so under torchrun one process prints.
+    train(config, source, args.out, device=args.device, on_event=_print_line)
+    return 0
+
+
+def _print_line(event: dict[str, Any]) -> None:
+    print(json.dumps(event), flush=True)

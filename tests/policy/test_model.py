@@ -1,0 +1,140 @@
+"""The VLA network: token layout, zero-masked variants, cross-attention, overfitting."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from policy.backbones import PromptCache
+from policy.config import PRESETS, VARIANTS, ModelConfig, PolicyError, preset
+from policy.data import Normalizer, SyntheticEpisodes, collate
+from policy.model import VLAModel
+
+torch.set_num_threads(1)
+TINY = PRESETS["tiny"].model
+
+
+def _model(**changes) -> VLAModel:
+    torch.manual_seed(0)
+    return VLAModel(dataclasses.replace(TINY, **changes)).eval()
+
+
+def _inputs(B: int = 2, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    S = TINY.image_size
+    images = torch.randint(0, 256, (B, 3, 3, S, S), generator=g, dtype=torch.uint8)
+    return images, torch.randn(B, TINY.text_dim, generator=g), torch.randn(B, 8, generator=g)
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_every_variant_keeps_the_token_layout_and_shapes(variant):
+    model = _model(variant=variant)
+    ctx = model.encode(*_inputs())
+    T = model.backbone.num_tokens
+    assert ctx.tokens.shape == (2, 3 * T + 1, TINY.dit_dim) and ctx.state.shape == (2, 1, 32)
+    assert model.token_layout["prompt"] == slice(3 * T, 3 * T + 1)
+    v, weights = model.velocity(ctx, torch.randn(2, TINY.horizon, 7), torch.rand(2))
+    assert v.shape == (2, TINY.horizon, 7) and weights == []
+    assert model.sample(ctx).shape == (2, TINY.horizon, 7)
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_disabled_views_are_zero_images(variant):
+    model = _model(variant=variant)
+    images, text, state = _inputs()
+    zeroed = images.clone()
+    for i, on in enumerate(model.view_mask.flatten().tolist()):
+        if not on:
+            zeroed[:, i] = 0
+    assert torch.equal(
+        model.encode(images, text, state).tokens, model.encode(zeroed, text, state).tokens
+    )
+    for i, on in enumerate(model.view_mask.flatten().tolist()):
+        changed = images.clone()
+        changed[:, i] = 255 - changed[:, i]
+        same = torch.equal(
+            model.encode(changed, text, state).tokens, model.encode(images, text, state).tokens
+        )
+        assert same != bool(on)
+
+
+def test_cross_attention_weights_are_exposed_per_block():
+    model = _model()
+    ctx = model.encode(*_inputs())
+    x, t = torch.randn(2, TINY.horizon, 7), torch.rand(2)
+    v, weights = model.velocity(ctx, x, t, need_weights=True)
+    assert len(weights) == TINY.dit_depth
+    L = ctx.tokens.shape[1]
+    for w in weights:
+        assert w.shape == (2, TINY.dit_heads, TINY.horizon + 1, L)
+        assert torch.allclose(w.sum(-1), torch.ones(()), atol=1e-5)
+    v_fast, _ = model.velocity(ctx, x, t)
+    assert torch.allclose(v, v_fast, atol=1e-5)  # the explicit path computes the same thing
+
+
+def test_cnn_backbone_builds_the_same_layout():
+    model = _model(backbone="cnn")
+    ctx = model.encode(*_inputs())
+    assert ctx.tokens.shape == (2, 3 * (TINY.image_size // 8) ** 2 + 1, TINY.dit_dim)
+
+
+def test_wrong_image_size_is_rejected_with_the_expected_shape():
+    model = _model()
+    images, text, state = _inputs()
+    with pytest.raises(PolicyError, match=r"\(B, 3, 3, 32, 32\), got \(2, 3, 3, 16, 16\)"):
+        model.encode(images[..., :16, :16], text, state)
+
+
+def test_configs_reject_bad_values_quoting_them():
+    with pytest.raises(PolicyError, match=r"'rgbx'.*\['rgb', 'rgbd', 'rgbt', 'rgbtd'\]"):
+        ModelConfig(variant="rgbx")
+    with pytest.raises(PolicyError, match="'resnet'"):
+        ModelConfig(backbone="resnet")
+    with pytest.raises(PolicyError, match="not a multiple"):
+        ModelConfig(image_size=100, patch_size=16)
+    with pytest.raises(PolicyError, match="needs backbone_path"):
+        ModelConfig(backbone="hf")
+    with pytest.raises(PolicyError, match="'huge'"):
+        preset("huge")
+    with pytest.raises(PolicyError, match="steps must be > 0, got 0"):
+        preset("cpu", steps=0)
+
+
+def test_paper_preset_is_the_papers_schedule():
+    cfg = PRESETS["paper"]
+    assert (cfg.train.batch_size, cfg.train.grad_accum, cfg.train.steps) == (16, 8, 5000)
+    assert cfg.train.lr == 3e-5 and cfg.train.betas == (0.95, 0.999) and cfg.train.eps == 1e-8
+    assert cfg.train.weight_decay == 1e-4 and cfg.train.warmup_frac == 0.05
+    assert (cfg.model.image_size, cfg.model.dit_depth, cfg.model.horizon) == (224, 16, 16)
+    assert cfg.model.flow_steps == 4
+
+
+def test_tiny_model_overfits_a_handful_of_episodes():
+    src = SyntheticEpisodes(2, 8, horizon=TINY.horizon, seed=0)
+    low = src.low_dim()
+    batch = collate(
+        [src[i] for i in range(len(src))],
+        image_size=TINY.image_size,
+        prompts=PromptCache("hash", TINY.text_dim),
+        state_norm=Normalizer.fit(low.states),
+        action_norm=Normalizer.fit(low.actions),
+    )
+    torch.manual_seed(0)
+    model = VLAModel(TINY)
+
+    def eval_loss() -> float:
+        with torch.no_grad():  # same noise and times every time: a fair before/after
+            return float(model.loss(*batch, generator=torch.Generator().manual_seed(123)))
+
+    before = eval_loss()
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(400):
+        loss = model.loss(*batch, generator=g)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = eval_loss()
+    assert after < before / 10, (before, after)
