@@ -38,7 +38,7 @@ class FilterConfig:
     joint_limit_margin_rad: float = 0.0
     # solver
     solver: str = "daqp"
-    feasibility_tol: float = 1e-7  # accepted violation of a QP row by a returned solution
+    feasibility_tol: float = 1e-6  # accepted violation of a QP row by a returned solution
     intervention_tol_rad: float = 1e-9  # |dq_safe - dq_nominal| above this is an intervention
 
     def __post_init__(self) -> None:

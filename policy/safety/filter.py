@@ -12,10 +12,15 @@ J is the TCP's 6x7 geometric Jacobian (`kinematics`), h_k = d(sphere, primitive)
 
 One row per (sphere, primitive) pair instead of the paper's single h_col = min_k h_k: the safe
 set {min_k h_k >= 0} = {h_k >= 0 for all k} is the same, but each h_k is smooth where the min
-switches pairs and is not. Pairs farther than `activation_distance_m` are left out; this is
-safe because every h_k is 1-Lipschitz in its sphere centre and a centre moves at most
-`lever_bound @ |dq|` for a joint step dq: a dropped pair with h_k above that bound stays
-positive, and one that is not gets added and the QP re-solved.
+switches pairs and is not. Only pairs closer than `activation_distance_m` become rows.
+
+Exact check of every step: the rows are a linearisation, so the step is verified on the true
+geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not (skipped when a
+Lipschitz bound proves it: each h_k is 1-Lipschitz in its sphere centre and a centre moves at
+most `lever_bound @ |dq|`). A dropped pair that fails is added as a row and the QP re-solved;
+a row broken by the linearisation error makes the step shrink (halving; every row is convex in
+dq and holds at dq = 0) -- reason "backtracked". Hence no step ever ends with a sphere inside
+a primitive, and a sphere already inside never goes deeper.
 
 Fast path: the nominal step dq_nominal = (J^T J + lambda I)^-1 J^T u_vla is the unconstrained
 optimum; when it satisfies every row it *is* the solution and no solver runs (it is returned
@@ -45,14 +50,16 @@ from policy.safety.errors import SafetyInputError
 from policy.safety.kinematics import N_JOINTS, PandaKinematics
 from policy.safety.primitives import Primitive
 from policy.safety.qp import QpSolver, QpStatus, make_solver
+from policy.safety.recovery import checked, fallback_step, feasible
 from policy.safety.result import FilterResult, FilterStatus
 from policy.safety.spheres import DEFAULT_SPHERES
 from policy.safety.workcells import workcell
 
 logger = logging.getLogger(__name__)
 
-_EMPTY_PAIRS = np.zeros((0, 2), dtype=int)
+_NO_PAIRS = np.zeros(0, dtype=int)
 _MAX_RESOLVES = 3
+_MAX_HALVINGS = 8
 
 
 class SafetyFilter:
@@ -87,6 +94,7 @@ class SafetyFilter:
         self._lever = robot.lever_bound_m
         self._lambda_I = self.config.damping * np.eye(N_JOINTS)
         self._n_prims = len(env)
+        self._max_rows = 2 * self.config.max_constraints
         self._max_t2 = self.config.max_translation_m**2
         self._max_r2 = self.config.max_rotation_rad**2
 
@@ -162,8 +170,7 @@ class SafetyFilter:
         centers = state.centers_base_m
         h = (self._env.distances(centers, self._radii) - cfg.margin_m).ravel()
         active = np.flatnonzero(h < cfg.activation_distance_m)
-        truncated = len(active) > cfg.max_constraints
-        if truncated:
+        if len(active) > cfg.max_constraints:
             keep = np.argpartition(h[active], cfg.max_constraints - 1)[: cfg.max_constraints]
             active = np.sort(active[keep])
 
@@ -174,89 +181,61 @@ class SafetyFilter:
             grad = self._env.gradients(centers, active)
             A = self.robot.cbf_rows(state, active // self._n_prims, grad)
             lower = -cfg.gamma * h[active]
-            if self._feasible(dq_nom, A, lower, lb, ub):
+            if feasible(dq_nom, A, lower, lb, ub):
                 dq = dq_nom
             else:
                 sol = self._solver.solve(H, -g, A, lower, lb, ub)
                 solve_us += sol.solve_time_us
-                dq = self._checked(sol.x, A, lower, lb, ub)
+                dq = checked(sol.x, A, lower, lb, ub, cfg.feasibility_tol)
                 if sol.status is QpStatus.INFEASIBLE:
-                    dq, solve_us = self._fallback(q, h[active], A, lb, ub, solve_us)
+                    fb = fallback_step(
+                        self._solver, q, h[active], A, lb, ub, self._q_min, self._q_max, cfg
+                    )
+                    dq, solve_us = fb.x, solve_us + fb.solve_time_us
                     status, reason = FilterStatus.FALLBACK, "infeasible"
                 if dq is None:
                     why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
                     return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
-            missing = self._at_risk(h, active, dq, truncated)
-            if len(missing) == 0:
-                return self._result(
-                    t0, status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper
-                )
-            active, truncated = np.union1d(active, missing), True
-            if len(active) > 2 * cfg.max_constraints:
+            bad = self._violations(q, dq, h)
+            if len(bad) == 0:
                 break
-        return self._stopped(t0, "too_many_constraints", gripper, dq_nom, J, h, active, solve_us)
+            new = np.setdiff1d(bad, active, assume_unique=True)
+            if len(new) and len(active) + len(new) <= self._max_rows:
+                active = np.union1d(active, new)  # a dropped pair matters: add it, re-solve
+                continue
+            # Rows already in the QP, broken by the linearisation error (or no room left for
+            # more): shrink the step. Every row is convex in dq and holds at dq = 0.
+            dq = self._backtrack(q, dq, h)
+            if dq is None:
+                return self._stopped(t0, "backtracking_failed", gripper, dq_nom, J, h, active)
+            reason = reason or "backtracked"
+            break
+        else:
+            return self._stopped(t0, "too_many_constraints", gripper, dq_nom, J, h, active)
+        return self._result(
+            t0, status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper
+        )
 
     # -- helpers ---------------------------------------------------------------------------
 
-    def _feasible(
-        self, dq: np.ndarray, A: np.ndarray, lower: np.ndarray, lb: np.ndarray, ub: np.ndarray
-    ) -> bool:
-        return bool(
-            np.all(dq >= lb) and np.all(dq <= ub) and (len(A) == 0 or np.all(A @ dq >= lower))
-        )
+    def _violations(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Flat pairs whose exact h at q + dq breaks invariance: h_new < min(h, 0).
 
-    def _checked(
-        self,
-        x: np.ndarray | None,
-        A: np.ndarray,
-        lower: np.ndarray,
-        lb: np.ndarray,
-        ub: np.ndarray,
-    ) -> np.ndarray | None:
-        """The solver's answer clipped to the joint bounds, or None if it violates a row."""
-        if x is None or not np.all(np.isfinite(x)):
-            return None
-        tol = self.config.feasibility_tol
-        if np.any(x < lb - tol) or np.any(x > ub + tol):
-            return None
-        x = np.clip(x, lb, ub)
-        if len(A) and np.any(A @ x < lower - tol):
-            return None
-        return x
+        Skipped when provably empty: h is 1-Lipschitz in a centre, and a centre moves at most
+        `lever_bound @ |dq|`.
+        """
+        reach = self._lever @ np.abs(dq)
+        if (h.reshape(-1, self._n_prims) > reach[:, None]).all():
+            return _NO_PAIRS
+        h_new = self.barrier_values(q + dq).ravel()
+        return np.flatnonzero(h_new < np.minimum(h, 0.0))
 
-    def _at_risk(
-        self, h: np.ndarray, active: np.ndarray, dq: np.ndarray, truncated: bool
-    ) -> np.ndarray:
-        """Dropped pairs whose h could reach 0 within step dq (1-Lipschitz bound)."""
-        reach = self._lever @ np.abs(dq)  # (S,) max centre displacement [m]
-        if not truncated and reach.max() < self.config.activation_distance_m:
-            return _EMPTY_PAIRS[:, 0]  # every dropped pair has h >= activation > reach
-        risky = np.flatnonzero(h <= np.repeat(reach, self._n_prims))
-        return np.setdiff1d(risky, active, assume_unique=True)
-
-    def _fallback(
-        self,
-        q: np.ndarray,
-        h_active: np.ndarray,
-        A: np.ndarray,
-        lb: np.ndarray,
-        ub: np.ndarray,
-        solve_us: float,
-    ) -> tuple[np.ndarray | None, float]:
-        """Recover along the violated rows' gradients without making any pair worse."""
-        cfg = self.config
-        violated = h_active < 0.0
-        norms2 = np.maximum((A * A).sum(axis=1), 1e-12)
-        w = np.where(violated, cfg.gamma * -h_active / norms2, 0.0)
-        target = w @ A + cfg.gamma * (np.clip(q, self._q_min, self._q_max) - q)
-        lower = np.where(violated, 0.0, -cfg.gamma * h_active)
-        lb_f, ub_f = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
-        sol = self._solver.solve(np.eye(N_JOINTS), -target, A, lower, lb_f, ub_f)
-        solve_us += sol.solve_time_us
-        if sol.status is not QpStatus.OPTIMAL:
-            return None, solve_us
-        logger.debug("safety filter fallback: %d violated pairs", int(violated.sum()))
-        return self._checked(sol.x, A, lower, lb_f, ub_f), solve_us
+    def _backtrack(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+        for _ in range(_MAX_HALVINGS):
+            dq = 0.5 * dq
+            if len(self._violations(q, dq, h)) == 0:
+                return dq
+        return None
 
     def _result(
         self,
@@ -314,7 +293,7 @@ class SafetyFilter:
         dq_nom = np.zeros(N_JOINTS) if dq_nom is None else dq_nom
         J = np.zeros((6, N_JOINTS)) if J is None else J
         h = np.full(1, np.nan) if h is None else h
-        active = _EMPTY_PAIRS[:, 0] if active is None else active
+        active = _NO_PAIRS if active is None else active
         return self._result(
             t0,
             FilterStatus.STOPPED,

@@ -116,8 +116,8 @@ SCOOP = EndEffector(
     shapes=(
         ToolShape("scoop_mount", "cylinder", (0.035, 0.01), (0.0, 0.0, 0.01)),
         ToolShape("scoop_shaft", "box", (0.01, 0.01, 0.07), (0.0, 0.0, 0.09)),
-        ToolShape("scoop_blade", "box", (0.045, 0.035, 0.003), (0.03, 0.0, 0.167)),
-        ToolShape("scoop_lip", "box", (0.003, 0.035, 0.015), (-0.012, 0.0, 0.152)),
+        ToolShape("scoop_blade", "box", (0.05, 0.045, 0.003), (0.04, 0.0, 0.167)),
+        ToolShape("scoop_lip", "box", (0.003, 0.045, 0.015), (-0.013, 0.0, 0.152)),
     ),
 )
 
