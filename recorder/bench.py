@@ -1,7 +1,8 @@
 """`safenight bench record --json`: recorder throughput, control-loop stalls, size, seek, export.
 
-Figures only; no assertion. Stalls are the wall time of one control tick's add_* calls in a
-loop paced at 1 kHz, next to the same loop with recording off (the machine's own noise).
+Figures only; no assertion. Stalls are the wall time of one control tick's add_* calls (master,
+slave command, slave state, action) in a loop paced at 1 kHz while a sensor thread adds camera
+frames at 30 Hz, as in the studio; next to the same loop with recording off (machine noise).
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ class _NullSink:
 
 
 def _stall(root: Path, seconds: float) -> dict[str, float]:
-    base = feed_episode(_NullSink(), seconds, pace=True)  # type: ignore[arg-type]
+    base = feed_episode(_NullSink(), seconds, pace=True, sensor_thread=True)  # type: ignore[arg-type]
     rec = Recorder.create(root, config=RecorderConfig(on_backlog="stop"))
     rec.begin_episode(META)
-    live = feed_episode(rec, seconds, pace=True)
+    live = feed_episode(rec, seconds, pace=True, sensor_thread=True)
     rec.save_episode()
     rec.finalize()
     c, b = np.array(live.call_s) * 1e3, np.array(base.call_s) * 1e3

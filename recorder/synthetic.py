@@ -6,6 +6,8 @@ master every 2 ms, camera frames at `camera_hz`, actions at `policy_hz`, and tf 
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -68,9 +70,14 @@ def feed_episode(
     safety: bool = False,
     pace: bool = False,
     seed: int = 0,
+    sensor_thread: bool = False,
     on_tick: Callable[[int], None] | None = None,
 ) -> FeedStats:
-    """Feed `duration_s` of data into the open episode of `rec`. pace: follow the wall clock."""
+    """Feed `duration_s` of data into the open episode of `rec`. pace: follow the wall clock.
+
+    sensor_thread: camera frames and tf come from their own thread, as in the studio; the
+    timed calls (FeedStats.call_s) are then only the control loop's (joints, action, filter).
+    """
     rng = np.random.default_rng(seed)
     frames = _images(image_size, 8, rng)
     temp = rng.normal(25.0, 3.0, size=image_size).astype(np.float32)
@@ -82,6 +89,33 @@ def feed_episode(
     wall0 = time.perf_counter()
     timed = stats.call_s.append
     clock = time.perf_counter
+    rec.add_calibration(0, topics.FRAME_RGBD, K, image_size[1], image_size[0])
+    rec.add_calibration(0, topics.FRAME_THERMAL, K, image_size[1], image_size[0])
+
+    def send(t_ns: int, img: np.ndarray, q: np.ndarray) -> None:
+        rec.add_camera_frames(
+            t_ns, rgb=img, thermal=img[:, ::-1], depth=img[::-1], temperature_c=temp, depth_m=depth
+        )
+        T_world_ee = np.eye(4)
+        T_world_ee[:3, 3] = q[:3]
+        eye = np.eye(4)
+        rec.add_transforms(
+            t_ns,
+            {topics.FRAME_RGBD: eye, topics.FRAME_THERMAL: eye, topics.FRAME_SLAVE_EE: T_world_ee},
+        )
+
+    pending: queue.Queue[tuple[int, np.ndarray, np.ndarray] | None] = queue.Queue(maxsize=8)
+    sensor: threading.Thread | None = None
+    cameras: Callable[[int, np.ndarray, np.ndarray], None] = send
+    if sensor_thread:
+
+        def work() -> None:
+            while (item := pending.get()) is not None:
+                send(*item)
+
+        sensor = threading.Thread(target=work, name="synthetic-sensor", daemon=True)
+        sensor.start()
+        cameras = lambda t_ns, img, q: pending.put((t_ns, img, q))  # noqa: E731
     for tick in range(n_ticks):
         t_ns = tick * MS
         if pace:
@@ -89,35 +123,15 @@ def feed_episode(
             if lag > 0:
                 time.sleep(lag)
         q = 0.3 * np.sin(np.arange(7) + t_ns * 1e-9)
+        if t_ns >= round(cam_k * 1e9 / camera_hz):
+            img = frames[cam_k % len(frames)]
+            cameras(t_ns, img, q)
+            cam_k += 1
         c0 = clock()
-        if tick == 0:
-            rec.add_calibration(0, topics.FRAME_RGBD, K, image_size[1], image_size[0])
-            rec.add_calibration(0, topics.FRAME_THERMAL, K, image_size[1], image_size[0])
         if tick % 2 == 0:
             rec.add_master_joints(t_ns, q, 0.0)
         rec.add_slave_command(t_ns, q, 0.0)
         rec.add_slave_state(t_ns, q, 0.1 * q, 2.0 * q, 0.04)
-        if t_ns >= round(cam_k * 1e9 / camera_hz):
-            img = frames[cam_k % len(frames)]
-            rec.add_camera_frames(
-                t_ns,
-                rgb=img,
-                thermal=img[:, ::-1],
-                depth=img[::-1],
-                temperature_c=temp,
-                depth_m=depth,
-            )
-            T_world = np.eye(4)
-            T_world[:3, 3] = q[:3]
-            rec.add_transforms(
-                t_ns,
-                {
-                    topics.FRAME_RGBD: np.eye(4),
-                    topics.FRAME_THERMAL: np.eye(4),
-                    topics.FRAME_SLAVE_EE: T_world,
-                },
-            )
-            cam_k += 1
         if t_ns >= round(pol_k * 1e9 / policy_hz):
             rec.add_action(t_ns, [0.01, 0, 0, 0, 0, 0.02, float(pol_k % 2)])
             if safety:
@@ -134,4 +148,7 @@ def feed_episode(
         stats.last_t_ns = t_ns
         if on_tick is not None:
             on_tick(t_ns)
+    if sensor is not None:
+        pending.put(None)
+        sensor.join()
     return stats

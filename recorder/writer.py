@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from recorder import codec, topics
@@ -49,6 +50,9 @@ class EpisodeWriter:
         self._schemas: dict[str, int] = {}
         self._chunk_t0: int | None = None
         self._chunk_span_ns = int(config.chunk_max_duration_s * 1e9)
+        for name in topics.KNOWN_SCHEMAS:  # build descriptor sets now, not on a control tick
+            schema_payload(name)
+        codec.encode_image(0, "", np.zeros((8, 8, 3), np.uint8), config.image_format, 90)  # warm
         self._writer.start(profile=topics.MCAP_PROFILE, library="safenight-recorder")
         self._writer.add_metadata(topics.META_EPISODE, meta.to_record())
         self._flush()
