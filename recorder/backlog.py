@@ -8,13 +8,17 @@ from typing import Any
 
 
 class Backlog:
-    """put() never waits unless `block` is set; the writer takes everything at once."""
+    """put() never waits unless `block` is set; the writer takes up to a batch at once.
 
-    def __init__(self, max_items: int, max_bytes: int) -> None:
+    With `block` (batch collection), a put also waits while the queue already spans more than
+    `max_span_ns` of log time, so a killed process loses at most that plus one open chunk."""
+
+    def __init__(self, max_items: int, max_bytes: int, max_span_ns: int = 0) -> None:
         self._items: deque[tuple[Any, int]] = deque()
         self._cv = threading.Condition(threading.Lock())
         self._max_items = max_items
         self._max_bytes = max_bytes
+        self._max_span_ns = max_span_ns  # blocking puts also wait while the queue spans more
         self._writer_waiting = False
         self.nbytes = 0
         self.peak_bytes = 0
@@ -25,8 +29,10 @@ class Backlog:
     def put(self, item: Any, nbytes: int, *, block: bool) -> bool:
         """Queue `item`; False if full and not `block` (the caller stops recording)."""
         with self._cv:
-            while len(self._items) >= self._max_items or (
-                self._items and self.nbytes + nbytes > self._max_bytes
+            while (
+                len(self._items) >= self._max_items
+                or (self._items and self.nbytes + nbytes > self._max_bytes)
+                or (block and self._too_long(item))
             ):
                 if not block:
                     return False
@@ -37,6 +43,13 @@ class Backlog:
             if self._writer_waiting:
                 self._cv.notify_all()
         return True
+
+    def _too_long(self, item: Any) -> bool:
+        """True if queueing `item` (kind, topic, t_ns, ...) would span > max_span_ns of log time."""
+        if not self._max_span_ns or not self._items or len(item) < 3:
+            return False
+        oldest = self._items[0][0]
+        return len(oldest) >= 3 and item[2] - oldest[2] > self._max_span_ns
 
     def take(self, timeout: float, max_items: int = 256) -> list[Any]:
         """Up to `max_items` queued items, oldest first; [] after `timeout` [s] of nothing."""

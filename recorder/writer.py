@@ -36,7 +36,8 @@ class EpisodeWriter:
     def __init__(self, part: Path, fd: int, meta: EpisodeMeta, config: RecorderConfig) -> None:
         self.part = part
         self.config = config
-        self.backlog = Backlog(config.queue_max_items, config.queue_max_bytes)
+        span_ns = int(config.chunk_max_duration_s * 1e9)
+        self.backlog = Backlog(config.queue_max_items, config.queue_max_bytes, span_ns)
         self.error: str | None = None  # set by the thread on a write failure
         self.stop_reason: str | None = None  # set by the producer when the queue overflowed
         self.finished = False  # the summary and footer were written
