@@ -3,8 +3,8 @@
 A source yields `Sample`s at the policy rate: three 224x224x3 uint8 views, the slave joint state,
 the prompt and the chunk of the next `horizon` actions. `SyntheticEpisodes` renders a small
 hot/cold task in which the prompted bottle is only distinguishable in the thermal view, so an
-`rgbt` policy can solve it and an `rgb` one cannot. The recorder-backed source (`McapEpisodes`)
-waits for the recorder's reader.
+`rgbt` policy can solve it and an `rgb` one cannot. Recorded episodes come through
+`policy.data_mcap.McapEpisodes` (the recorder's reader).
 """
 
 from __future__ import annotations
@@ -247,16 +247,6 @@ class SyntheticEpisodes:
         return LowDim(np.stack(states), actions.reshape(-1, ACTION_DIM))
 
 
-class McapEpisodes:
-    """Recorded MCAP episodes through the recorder's reader: not yet implemented."""
-
-    def __init__(self, data_dir: str | Path, *, horizon: int) -> None:
-        raise NotImplementedError(
-            f"reading recorded episodes from {str(data_dir)!r} is not implemented yet: it waits "
-            "for the recorder's reader (recorder/); train on DATA_DIR 'synthetic' meanwhile"
-        )
-
-
 def open_source(data: str, *, horizon: int, seed: int = 0) -> EpisodeSource:
     """`synthetic` or `synthetic:EPISODES` -> SyntheticEpisodes; a directory -> McapEpisodes."""
     if data == "synthetic" or data.startswith("synthetic:"):
@@ -266,4 +256,6 @@ def open_source(data: str, *, horizon: int, seed: int = 0) -> EpisodeSource:
         return SyntheticEpisodes(int(count), horizon=horizon, seed=seed)
     if not Path(data).is_dir():
         raise ValueError(f"data {data!r} is neither a directory nor 'synthetic[:EPISODES]'")
-    return McapEpisodes(data, horizon=horizon)  # type: ignore[return-value]
+    from policy.data_mcap import McapEpisodes  # deferred: it imports the recorder (mcap)
+
+    return McapEpisodes(data, horizon=horizon)

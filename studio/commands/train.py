@@ -13,8 +13,6 @@ import argparse
 import json
 from typing import Any
 
-from studio.errors import StudioError
-
 VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")  # mirrors policy.config.VARIANTS (no torch at parse)
 PRESETS = ("cpu", "paper", "tiny")
 
@@ -45,10 +43,7 @@ def run(args: argparse.Namespace) -> int:
         model["backbone_path"] = args.backbone_path
     overrides = {k: v for k, v in (("steps", args.steps), ("seed", args.seed)) if v is not None}
     config = preset(args.preset, model=model, **overrides)
-    try:
-        source = open_source(args.data, horizon=config.model.horizon, seed=config.train.seed)
-    except NotImplementedError as exc:
-        raise StudioError(str(exc)) from exc
+    source = open_source(args.data, horizon=config.model.horizon, seed=config.train.seed)
     # The trainer reports on rank 0 only, so under torchrun one process prints.
     train(config, source, args.out, device=args.device, on_event=_print_line)
     return 0

@@ -93,14 +93,14 @@ def test_normalizer_round_trips_and_floors_constant_dims():
     assert norm.std[2].item() == pytest.approx(1e-4)
 
 
-def test_open_source_parses_synthetic_and_defers_recorded_episodes(tmp_path):
+def test_open_source_parses_synthetic_and_rejects_bad_data(tmp_path):
     src = open_source("synthetic:3", horizon=4)
     assert len(src) == 3 * 24 and src.horizon == 4
     with pytest.raises(ValueError, match="synthetic:16"):
         open_source("synthetic:many", horizon=4)
     with pytest.raises(ValueError, match="neither a directory"):
         open_source(str(tmp_path / "missing"), horizon=4)
-    with pytest.raises(NotImplementedError, match="recorder"):
+    with pytest.raises(PolicyError, match="no training episodes"):
         open_source(str(tmp_path), horizon=4)
 
 

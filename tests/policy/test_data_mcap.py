@@ -1,0 +1,73 @@
+"""Recorded episodes through the recorder's reader as training samples (McapEpisodes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policy.config import VIEW_KEYS, PolicyError, preset
+from policy.data import EpisodeSource, open_source
+from policy.data_mcap import McapEpisodes
+from policy.inference import Policy
+from policy.train import train
+from recorder.dataset import Dataset
+from recorder.recorder import Recorder
+from recorder.synthetic import example_meta, feed_episode
+
+torch.set_num_threads(1)
+
+
+def _record(root, n: int, duration_s: float = 0.6, **meta) -> list[str]:
+    ids = []
+    for i in range(n):
+        with Recorder.create(root) as rec:
+            rec.begin_episode(example_meta(seed=i, **meta))
+            feed_episode(rec, duration_s, image_size=(48, 64), seed=i)
+            ids.append(rec.save_episode().episode_id)
+    return ids
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("episodes")
+    _record(root, 2)
+    return root
+
+
+def test_recorded_episodes_become_aligned_chunked_samples(root):
+    src = McapEpisodes(root, horizon=4)
+    assert isinstance(src, EpisodeSource)
+    assert len(src) == 2 * 6  # messages over [0, 0.6) s, sampled at 10 Hz
+    sample = src[1]
+    for key in VIEW_KEYS:
+        assert sample.views[key].dtype == np.uint8 and sample.views[key].shape[2] == 3
+    assert sample.state.shape == (8,) and sample.actions.shape == (4, 7)
+    # the recorded action alternates its gripper 0/1 at each policy tick
+    assert sample.actions[:, 6].tolist() == [1.0, 0.0, 1.0, 0.0]
+    assert sample.action_mask.all() and not src[5].action_mask[1:].any()
+    assert src.low_dim().actions.shape == (12, 7)
+    assert src.prompts() == (example_meta().prompt,)
+    src.close()
+
+
+def test_labels_choose_the_training_episodes(tmp_path):
+    ids = _record(tmp_path, 3, duration_s=0.3)
+    with Dataset.open(tmp_path) as ds:
+        ds.episodes()
+        ds.label(ids[0], success=True)
+        ds.label(ids[1], success=False)
+    assert len(McapEpisodes(tmp_path, horizon=2)) == 3  # only the successful one
+    with Dataset.open(tmp_path) as ds:
+        ds.label(ids[0], success=False)
+    with pytest.raises(PolicyError, match="no training episodes.*'failure'"):
+        McapEpisodes(tmp_path, horizon=2)
+
+
+def test_a_policy_trains_on_recorded_episodes_and_acts(root, tmp_path):
+    cfg = preset("tiny", steps=2, checkpoint_every=10)
+    train(cfg, open_source(str(root), horizon=cfg.model.horizon), tmp_path, device="cpu")
+    sample = McapEpisodes(root, horizon=4)[0]
+    views = {k: np.zeros((224, 224, 3), np.uint8) for k in VIEW_KEYS}
+    action = Policy.load(tmp_path).act({**views, "prompt": sample.prompt, "state": sample.state})
+    assert action.shape == (7,)
