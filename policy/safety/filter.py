@@ -15,9 +15,8 @@ set {min_k h_k >= 0} = {h_k >= 0 for all k} is the same, but each h_k is smooth 
 switches pairs and is not. Only pairs closer than `activation_distance_m` become rows.
 
 Exact check of every step: the rows are a linearisation, so the step is verified on the true
-geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not (skipped when a
-Lipschitz bound proves it: each h_k is 1-Lipschitz in its sphere centre and a centre moves at
-most `lever_bound @ |dq|`). A dropped pair that fails is added as a row and the QP re-solved;
+geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not (skipped when bounds
+prove it, see `_violations`). A dropped pair that fails is added as a row and the QP re-solved;
 a row broken by the linearisation error makes the step shrink (halving; every row is convex in
 dq and holds at dq = 0) -- reason "backtracked". Hence no step ever ends with a sphere inside
 a primitive, and a sphere already inside never goes deeper.
@@ -92,6 +91,7 @@ class SafetyFilter:
         self._q_max = robot.q_max_rad - m
         self._radii = robot.spheres.radii_m
         self._lever = robot.lever_bound_m
+        self._lever_max = robot.lever_bound_m.max(axis=1)
         self._lambda_I = self.config.damping * np.eye(N_JOINTS)
         self._n_prims = len(env)
         self._max_rows = 2 * self.config.max_constraints
@@ -150,7 +150,8 @@ class SafetyFilter:
         u6 = u[:6]
         cfg = self.config
         # Squared norms are finite iff every entry is (an overflow is oversized anyway).
-        q2, t2, r2 = float(q @ q), float(u6[:3] @ u6[:3]), float(u6[3:] @ u6[3:])
+        with np.errstate(over="ignore", invalid="ignore"):
+            q2, t2, r2 = float(q @ q), float(u6[:3] @ u6[:3]), float(u6[3:] @ u6[3:])
         if not (math.isfinite(q2) and math.isfinite(t2) and math.isfinite(r2)):
             return self._stopped(t0, "non_finite_input", gripper)
         if t2 > self._max_t2 or r2 > self._max_r2:
@@ -196,7 +197,8 @@ class SafetyFilter:
                 if dq is None:
                     why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
                     return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
-            bad = self._violations(q, dq, h)
+            proof = (active, A, lower) if status is FilterStatus.SOLVED else None
+            bad = self._violations(q, dq, h, proof)
             if len(bad) == 0:
                 break
             new = np.setdiff1d(bad, active, assume_unique=True)
@@ -218,15 +220,30 @@ class SafetyFilter:
 
     # -- helpers ---------------------------------------------------------------------------
 
-    def _violations(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray:
+    def _violations(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        h: np.ndarray,
+        proof: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
         """Flat pairs whose exact h at q + dq breaks invariance: h_new < min(h, 0).
 
-        Skipped when provably empty: h is 1-Lipschitz in a centre, and a centre moves at most
-        `lever_bound @ |dq|`.
+        The exact evaluation is skipped when a bound proves there are none: a centre moves at
+        most `lever @ |dq|` and each h is 1-Lipschitz (pairs not in the QP); the position error
+        of the linearisation is at most 1/2 (sum |dq|)^2 max lever and h is convex (a signed
+        distance to a convex set), so a row with predicted slack (A dq - lower) + (1-gamma) h
+        above that error stays positive (`proof` = (active, A, lower) of the primary QP).
         """
-        reach = self._lever @ np.abs(dq)
-        if (h.reshape(-1, self._n_prims) > reach[:, None]).all():
-            return _NO_PAIRS
+        if proof is not None:
+            active, A, lower = proof
+            abs_dq = np.abs(dq)
+            ok = (h.reshape(-1, self._n_prims) > (self._lever @ abs_dq)[:, None]).ravel()
+            if len(active):
+                err = 0.5 * float(abs_dq.sum()) ** 2 * self._lever_max[active // self._n_prims]
+                ok[active] = (A @ dq - lower) + (1.0 - self.config.gamma) * h[active] > err
+            if ok.all():
+                return _NO_PAIRS
         h_new = self.barrier_values(q + dq).ravel()
         return np.flatnonzero(h_new < np.minimum(h, 0.0))
 

@@ -1,0 +1,250 @@
+"""Behaviours of the CBF-QP filter: DLS far away, forward invariance, failure modes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from policy.safety.config import FilterConfig
+from policy.safety.errors import SafetyConfigError, SafetyInputError
+from policy.safety.filter import SafetyFilter
+from policy.safety.kinematics import TCP_FRAME, PandaKinematics
+from policy.safety.primitives import Box, HalfSpace, translation
+from policy.safety.qp import QpSolution, QpStatus
+from policy.safety.result import FilterStatus
+from policy.safety.workcells import workcell
+
+SCENARIOS = {
+    "mirror": {"mirror_present": True},
+    "buried": {},
+    "hot_cold": {"distractor_present": True},
+}
+# Directions (base frame) that drive the arm into each scenario's obstacles.
+PUSHES = {
+    "mirror": [(1, 0, 0), (0, 0, -1), (0, 1, 0), (1, 0, -1)],
+    "buried": [(0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (1, 1, -1)],
+    "hot_cold": [(0, 0, -1), (1, 0, 0), (1, 0, -1)],
+}
+
+
+@pytest.fixture(scope="module")
+def filters() -> dict[str, SafetyFilter]:
+    return {name: SafetyFilter.for_scenario(name, **kw) for name, kw in SCENARIOS.items()}
+
+
+@pytest.fixture(scope="module")
+def free_filter() -> SafetyFilter:
+    floor = HalfSpace("far_floor", (0.0, 0.0, 1.0), -10.0)
+    return SafetyFilter(PandaKinematics.for_end_effector("stick"), [floor], FilterConfig())
+
+
+def _closed_form_dls(robot: PandaKinematics, q: np.ndarray, u: np.ndarray, lam: float):
+    model = robot.model
+    data = model.createData()
+    J = pin.computeFrameJacobian(
+        model, data, q, model.getFrameId(TCP_FRAME), pin.LOCAL_WORLD_ALIGNED
+    )
+    return np.linalg.solve(J.T @ J + lam * np.eye(7), J.T @ u)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    frac=st.lists(st.floats(0.15, 0.85), min_size=7, max_size=7),
+    u=st.lists(st.floats(-0.01, 0.01), min_size=6, max_size=6),
+)
+def test_far_from_obstacles_the_filter_is_exactly_damped_least_squares(free_filter, frac, u):
+    f = free_filter
+    q = f.robot.q_min_rad + np.asarray(frac) * (f.robot.q_max_rad - f.robot.q_min_rad)
+    u = np.asarray(u)
+    expected = _closed_form_dls(f.robot, q, u, f.config.damping)
+    if np.abs(expected).max() >= f.config.max_joint_step_rad:
+        return  # a near-singular q where the joint-step bound (not an obstacle) applies
+    r = f.step(q, u)
+    assert r.status is FilterStatus.SOLVED
+    assert not r.intervened
+    np.testing.assert_allclose(r.dq_safe, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.dq_nominal, expected, rtol=0, atol=1e-9)
+
+
+def _safe_start(f: SafetyFilter, rng: np.random.Generator) -> np.ndarray:
+    for _ in range(200):
+        q = np.clip(f.home_q + rng.normal(0.0, 0.3, 7), f.robot.q_min_rad, f.robot.q_max_rad)
+        if f.barrier_values(q).min() >= 0.0:
+            return q
+    raise AssertionError("no safe start found")
+
+
+@settings(max_examples=24, deadline=None)
+@given(scenario=st.sampled_from(sorted(SCENARIOS)), seed=st.integers(0, 2**31 - 1))
+def test_closed_loop_never_lets_a_sphere_into_an_obstacle_nor_a_joint_past_its_limit(
+    filters, scenario, seed
+):
+    """Forward invariance: 150 steps of adversarial + random commands from a random safe q."""
+    f = filters[scenario]
+    cfg = f.config
+    rng = np.random.default_rng(seed)
+    q = _safe_start(f, rng)
+    push = np.asarray(PUSHES[scenario][seed % len(PUSHES[scenario])], dtype=float)
+    push /= np.linalg.norm(push)
+    for _ in range(150):
+        if rng.random() < 0.3:
+            t, w = rng.normal(size=3), rng.normal(size=3)
+            t *= cfg.max_translation_m * rng.random() / np.linalg.norm(t)
+            w *= cfg.max_rotation_rad * rng.random() / np.linalg.norm(w)
+        else:
+            t, w = push * cfg.max_translation_m * rng.uniform(0.5, 1.0), rng.normal(0, 0.05, 3)
+        r = f.step(q, np.concatenate((t, w)))
+        assert r.status is not FilterStatus.STOPPED, r.reason
+        q = q + r.dq_safe
+        assert np.all(q >= f.robot.q_min_rad) and np.all(q <= f.robot.q_max_rad)
+        assert f.barrier_values(q).min() >= 0.0  # exact: every step is checked on the geometry
+
+
+def test_pushing_into_the_mirror_wall_is_blocked_and_reported(filters):
+    f = filters["mirror"]
+    r = f.step(f.home_q, np.array([0.02, 0, 0, 0, 0, 0]))
+    assert r.status is FilterStatus.SOLVED and r.intervened
+    assert r.intervention_rad > 0 and r.ee_delta_safe[0] < r.ee_delta_nominal[0]
+    assert any(c.primitive == "wall_behind_ee" for c in r.binding_constraints)
+    json.dumps(r.as_dict())
+
+
+@pytest.mark.parametrize(
+    "u",
+    [
+        [np.nan, 0, 0, 0, 0, 0],
+        [0, 0, np.inf, 0, 0, 0],
+        [0.5, 0, 0, 0, 0, 0],  # oversized translation
+        [0, 0, 0, 0, 0, 3.0],  # oversized rotation
+        [1e300, 1e300, 0, 0, 0, 0],
+    ],
+)
+def test_invalid_commands_give_zero_motion_and_a_flagged_result(filters, u):
+    f = filters["mirror"]
+    r = f.step(f.home_q, np.asarray(u, dtype=float))
+    assert r.status is FilterStatus.STOPPED and r.intervened
+    assert r.reason in ("non_finite_input", "oversized_input")
+    assert np.array_equal(r.dq_safe, np.zeros(7))
+
+
+def test_a_non_finite_joint_reading_stops(filters):
+    q = filters["buried"].home_q
+    q[3] = np.nan
+    r = filters["buried"].step(q, np.zeros(6))
+    assert r.status is FilterStatus.STOPPED and r.reason == "non_finite_input"
+
+
+def test_wrong_shapes_are_programming_errors(filters):
+    with pytest.raises(SafetyInputError):
+        filters["buried"].step(np.zeros(6), np.zeros(6))
+    with pytest.raises(SafetyInputError):
+        filters["buried"].step(np.zeros(7), np.zeros(5))
+
+
+def _inside_box_filter(depth_m: float) -> tuple[SafetyFilter, np.ndarray]:
+    """A filter whose box obstacle already swallows the stick's tip at home."""
+    robot = PandaKinematics.for_end_effector("stick")
+    q = np.asarray(workcell("mirror").home_q)
+    tip = robot.evaluate(q).T_base_tcp[:3, 3]
+    box = Box.at("block", translation(tip[0], tip[1], tip[2] - 0.05 + depth_m), (0.05, 0.05, 0.05))
+    return SafetyFilter(robot, [box], FilterConfig()), q
+
+
+@pytest.mark.parametrize("depth_m", [0.01, 0.05])
+def test_starting_inside_an_obstacle_falls_back_without_ever_moving_deeper(depth_m):
+    f, q = _inside_box_filter(depth_m)
+    rng = np.random.default_rng(0)
+    h = f.barrier_values(q)
+    assert h.min() < 0
+    statuses = set()
+    for _ in range(60):
+        u = np.concatenate((np.array([0, 0, -0.03]), rng.normal(0, 0.05, 3)))  # push in
+        r = f.step(q, u)
+        statuses.add(r.status)
+        q_next = q + r.dq_safe
+        h_next = f.barrier_values(q_next)
+        assert np.all(h_next >= np.minimum(h, 0.0))  # no pair deeper, no safe pair unsafe
+        q, h = q_next, h_next
+    assert FilterStatus.FALLBACK in statuses or h.min() >= 0.0
+
+
+def test_recovery_moves_out_of_the_obstacle_when_the_command_is_zero():
+    f, q = _inside_box_filter(0.03)
+    h0 = f.barrier_values(q).min()
+    for _ in range(40):
+        q = q + f.step(q, np.zeros(6)).dq_safe
+    assert f.barrier_values(q).min() > h0
+
+
+class _FailingSolver:
+    name = "failing"
+
+    def solve(self, H, f, A, lower_A, lb, ub):  # noqa: ARG002
+        return QpSolution(None, QpStatus.FAILED, 1.0)
+
+
+def test_a_solver_failure_stops_the_robot():
+    wc = workcell("mirror", mirror_present=True)
+    robot = PandaKinematics.for_end_effector(wc.end_effector)
+    f = SafetyFilter(robot, wc.primitives, FilterConfig(), solver=_FailingSolver())
+    r = f.step(np.asarray(wc.home_q), np.array([0.02, 0, 0, 0, 0, 0]))  # needs the QP
+    assert r.status is FilterStatus.STOPPED and r.reason == "solver_failure"
+    assert np.array_equal(r.dq_safe, np.zeros(7)) and r.intervened
+
+
+def test_daqp_and_osqp_give_the_same_filtered_step():
+    q = np.asarray(workcell("mirror").home_q)
+    u = np.array([0.02, 0.0, -0.01, 0.0, 0.05, 0.0])
+    out = {}
+    for solver in ("daqp", "osqp"):
+        f = SafetyFilter.for_scenario(
+            "mirror", mirror_present=True, config=FilterConfig(solver=solver)
+        )
+        r = f.step(q, u)
+        assert r.status is FilterStatus.SOLVED and r.intervened
+        out[solver] = r.dq_safe
+    np.testing.assert_allclose(out["daqp"], out["osqp"], atol=1e-5)
+
+
+def test_the_gripper_command_passes_through(filters):
+    r = filters["hot_cold"].step(filters["hot_cold"].home_q, np.array([0, 0, 0.001, 0, 0, 0, 1.0]))
+    assert r.gripper == 1.0
+
+
+def test_the_environment_and_home_q_are_plain_data_anyone_can_check(filters):
+    for name, f in filters.items():
+        env = f.environment
+        json.dumps(env)
+        assert {p["kind"] for p in env} <= {"halfspace", "box", "cylinder"}
+        wc = workcell(name, **SCENARIOS[name])
+        assert [p["name"] for p in env] == sorted(
+            (p.name for p in wc.primitives), key=[p["name"] for p in env].index
+        )
+        np.testing.assert_array_equal(f.home_q, wc.home_q)
+        assert f.barrier_values(f.home_q).min() >= 0.0  # home is in the safe set
+
+
+def test_unknown_names_list_the_choices():
+    with pytest.raises(Exception, match="available"):
+        SafetyFilter.for_scenario("kitchen")
+    with pytest.raises(SafetyConfigError, match="available"):
+        SafetyFilter.for_scenario("mirror", config=FilterConfig(solver="gurobi"))
+    with pytest.raises(SafetyConfigError, match="gamma"):
+        FilterConfig(gamma=0.0)
+
+
+def test_policy_safety_imports_no_torch_simulator_or_studio():
+    code = (
+        "import sys, policy.safety.filter, policy.safety.bench; "
+        "bad = [m for m in ('torch', 'mujoco', 'mink', 'studio') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr

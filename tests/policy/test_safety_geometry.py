@@ -1,0 +1,163 @@
+"""Kinematics, sphere models and distances: Jacobians vs finite differences, coverage."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from policy.safety.distance import Environment
+from policy.safety.kinematics import PandaKinematics
+from policy.safety.primitives import Box, Cylinder, HalfSpace, translation
+from policy.safety.sphere_data import CUROBO_SPHERES, OSCBF_SPHERES
+from policy.safety.sphere_fit import MESH_OF_LINK, collision_hull, coverage_gap_m, surface_points
+from policy.safety.spheres import COVERING_SPHERES, FLANGE_Z_IN_LINK7_M, cover_box, cover_cylinder
+from policy.safety.workcells import HOME_Q, MIRROR_HOME_TCP_M
+
+SHARED_JSON = Path(__file__).resolve().parents[3] / "shared/data/panda_collision_spheres.json"
+FRACS = st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)
+
+
+@pytest.fixture(scope="module")
+def stick() -> PandaKinematics:
+    return PandaKinematics.for_end_effector("stick")
+
+
+def _q(robot: PandaKinematics, frac) -> np.ndarray:
+    return robot.q_min_rad + np.asarray(frac) * (robot.q_max_rad - robot.q_min_rad)
+
+
+@settings(max_examples=25, deadline=None)
+@given(frac=FRACS)
+def test_sphere_centre_jacobians_match_finite_differences(stick, frac):
+    q = _q(stick, frac)
+    J = stick.sphere_jacobians(stick.evaluate(q))
+    eps = 1e-6
+    fd = np.stack(
+        [
+            (
+                stick.evaluate(q + eps * np.eye(7)[j]).centers_base_m
+                - stick.evaluate(q - eps * np.eye(7)[j]).centers_base_m
+            )
+            / (2 * eps)
+            for j in range(7)
+        ],
+        axis=-1,
+    )
+    np.testing.assert_allclose(J, fd, atol=1e-7)
+
+
+@settings(max_examples=25, deadline=None)
+@given(frac=FRACS, dq=st.lists(st.floats(-0.2, 0.2), min_size=7, max_size=7))
+def test_no_sphere_centre_moves_farther_than_its_lever_bound(stick, frac, dq):
+    q, dq = _q(stick, frac), np.asarray(dq)
+    moved = np.linalg.norm(
+        stick.evaluate(q + dq).centers_base_m - stick.evaluate(q).centers_base_m, axis=1
+    )
+    assert np.all(moved <= stick.lever_bound_m @ np.abs(dq) + 1e-12)
+
+
+def test_the_tcp_and_flange_match_the_workcell_and_the_urdf(stick):
+    T = stick.evaluate(np.asarray(HOME_Q["mirror"])).T_base_tcp
+    np.testing.assert_allclose(T[:3, 3], MIRROR_HOME_TCP_M, atol=2e-3)
+    assert T[2, 2] == pytest.approx(-1.0, abs=1e-3)  # pointing down
+    placement = stick.model.frames[stick.model.getFrameId("panda_link8")].placement
+    assert placement.translation[2] == pytest.approx(FLANGE_Z_IN_LINK7_M)
+
+
+@pytest.mark.skipif(not SHARED_JSON.is_file(), reason="shared reference data not checked out")
+def test_the_packaged_sphere_tables_are_the_published_ones():
+    data = json.loads(SHARED_JSON.read_text())
+    for key, table, prefix in (
+        ("curobo_franka_mesh", CUROBO_SPHERES, ""),
+        ("oscbf_franka", OSCBF_SPHERES, "panda_"),
+    ):
+        for link, spheres in data[key].items():
+            if not isinstance(spheres, list):
+                continue
+            assert [(tuple(map(float, s["center"])), float(s["radius"])) for s in spheres] == list(
+                table[prefix + link]
+            )
+
+
+@pytest.mark.parametrize("link", sorted(MESH_OF_LINK))
+def test_the_covering_model_covers_every_collision_mesh_within_5_mm(link):
+    pts = surface_points(collision_hull(link), 3000, seed=123)  # not the fit's samples
+    c = np.array([s[0] for s in COVERING_SPHERES[link]])
+    r = np.array([s[1] for s in COVERING_SPHERES[link]])
+    assert coverage_gap_m(pts, c, r).max() <= 0.006
+
+
+def test_the_published_curobo_model_leaves_centimetre_gaps_on_the_meshes():
+    """Documented in docs/safety.md: use margin_m or the covering model for the meshes."""
+    gaps = {}
+    for link in MESH_OF_LINK:
+        pts = surface_points(collision_hull(link), 1500, seed=1)
+        c = np.array([s[0] for s in CUROBO_SPHERES[link]])
+        r = np.array([s[1] for s in CUROBO_SPHERES[link]])
+        gaps[link] = coverage_gap_m(pts, c, r).max()
+    assert 0.01 < max(gaps.values()) < 0.10  # own-link spheres only; link6: ~9 cm
+
+
+def test_tool_sphere_covers_contain_their_shapes():
+    rng = np.random.default_rng(0)
+    he = np.array([0.045, 0.035, 0.003])
+    pts = rng.uniform(-he, he, size=(4000, 3))
+    spheres = cover_box(tuple(he))
+    c, r = np.array([s[0] for s in spheres]), np.array([s[1] for s in spheres])
+    assert coverage_gap_m(pts, c, r).max() <= 1e-12
+    ang, rad, z = (
+        rng.uniform(0, 2 * np.pi, 4000),
+        0.01 * np.sqrt(rng.random(4000)),
+        rng.uniform(-0.1, 0.1, 4000),
+    )
+    pts = np.stack((rad * np.cos(ang), rad * np.sin(ang), z), axis=1)
+    spheres = cover_cylinder(0.01, 0.1)
+    c, r = np.array([s[0] for s in spheres]), np.array([s[1] for s in spheres])
+    assert coverage_gap_m(pts, c, r).max() <= 1e-12
+
+
+def _rot(rng: np.random.Generator) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return Q * np.sign(np.linalg.det(Q))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_distances_match_brute_force_and_gradients_match_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    T_box, T_cyl = translation(*rng.uniform(-0.3, 0.3, 3)), translation(*rng.uniform(-0.3, 0.3, 3))
+    T_box[:3, :3], T_cyl[:3, :3] = _rot(rng), _rot(rng)
+    he = rng.uniform(0.02, 0.2, 3)
+    rc, hl = rng.uniform(0.02, 0.1), rng.uniform(0.02, 0.2)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    env = Environment(
+        [HalfSpace("h", tuple(n), 0.1), Box.at("b", T_box, he), Cylinder.at("c", T_cyl, rc, hl)]
+    )
+    centers = rng.uniform(-0.6, 0.6, size=(30, 3))
+    radii = rng.uniform(0.0, 0.05, 30)
+    d, g = env.evaluate(centers, radii)
+    # brute force: closest points by clipping in the local frames
+    p_box = (centers - T_box[:3, 3]) @ T_box[:3, :3]
+    outside = np.linalg.norm(p_box - np.clip(p_box, -he, he), axis=1)
+    inside = (np.abs(p_box) - he).max(axis=1)
+    sd_box = np.where(outside > 0, outside, inside) - radii
+    np.testing.assert_allclose(d[:, 0], centers @ n - 0.1 - radii, atol=1e-12)
+    np.testing.assert_allclose(d[:, 1], sd_box, atol=1e-12)
+    eps = 1e-7
+    fd = np.stack(
+        [
+            (env.distances(centers + eps * e, radii) - env.distances(centers - eps * e, radii))
+            / (2 * eps)
+            for e in np.eye(3)
+        ],
+        axis=-1,
+    )
+    smooth = d > 1e-4  # outside: the distance to a convex set is C^1
+    np.testing.assert_allclose(g[smooth], fd[smooth], atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(g, axis=-1), 1.0, atol=1e-9)  # 1-Lipschitz
