@@ -26,6 +26,7 @@ def register(sub: Any) -> None:
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (resumes)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
     p.add_argument("--seed", type=int, default=None, help="seed (preset default 0)")
+    p.add_argument("--grad-accum", type=int, default=None, help="micro-batches per step")
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn or hf")
     p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
     p.set_defaults(func=run)
@@ -41,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
         model["backbone"] = args.backbone
     if args.backbone_path is not None:
         model["backbone_path"] = args.backbone_path
-    overrides = {k: v for k, v in (("steps", args.steps), ("seed", args.seed)) if v is not None}
+    given = (("steps", args.steps), ("seed", args.seed), ("grad_accum", args.grad_accum))
+    overrides = {k: v for k, v in given if v is not None}
     config = preset(args.preset, model=model, **overrides)
     source = open_source(args.data, horizon=config.model.horizon, seed=config.train.seed)
     # The trainer reports on rank 0 only, so under torchrun one process prints.

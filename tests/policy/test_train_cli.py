@@ -1,0 +1,47 @@
+"""`safenight train` and `safenight bench policy` end to end on tiny inputs."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+
+from studio.cli import main
+
+torch.set_num_threads(1)
+
+
+def test_train_command_prints_json_lines_and_resumes(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "synthetic:2", "--preset", "tiny", "--variant", "rgbt", "--steps", "3"]
+    assert main([*argv, "--out", str(out), "--device", "cpu"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert lines[0]["event"] == "start" and lines[0]["variant"] == "rgbt"
+    assert lines[-1] == {"event": "done", "step": 3}
+    assert (out / "checkpoints" / "step_0000003.pt").is_file()
+    assert main([*argv, "--out", str(out), "--device", "cpu"]) == 0  # already finished: no-op
+    again = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert again[0]["step"] == 3 and again[-1] == {"event": "done", "step": 3}
+
+
+def test_train_command_rejects_bad_input_with_exit_2(tmp_path, capsys):
+    base = ["train", "synthetic:2", "--out", str(tmp_path / "r")]
+    assert main([*base, "--steps", "0", "--preset", "tiny"]) == 2
+    assert "steps must be > 0, got 0" in capsys.readouterr().err
+    assert main(["train", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r")]) == 2
+    assert "neither a directory nor 'synthetic[:EPISODES]'" in capsys.readouterr().err
+    assert main([*base, "--device", "tpu", "--preset", "tiny"]) == 2
+    assert "use auto, cpu, cuda" in capsys.readouterr().err
+    try:
+        main([*base, "--variant", "ir"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    assert "invalid choice: 'ir'" in capsys.readouterr().err
+
+
+def test_bench_policy_reports_its_figures(capsys):
+    assert main(["bench", "policy", "--quick", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["preset"] == "cpu" and figures["act_ms"] > 0
+    assert figures["train_samples_per_s"] > 0
+    assert figures["params"]["total"] >= figures["params"]["trainable"] > 0
