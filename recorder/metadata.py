@@ -22,7 +22,8 @@ def _now_iso() -> str:
 
 @dataclass(frozen=True)
 class EpisodeMeta:
-    """Conditions of one episode. `variant`/`checkpoint` are set for policy replays only.
+    """Conditions of one episode. `variant`/`checkpoint` are set for policy replays only;
+    `layout` is the scenario's layout variant (e.g. `opaque`, `two_boxes`, `mirror`).
 
     initial_objects: object name -> {"T_world_object": 4x4 nested list [m],
     "temperature_c": float, ...} as the scenario placed them at start.
@@ -39,6 +40,7 @@ class EpisodeMeta:
     software_version: str = ""
     start_time: str = field(default_factory=_now_iso)
     initial_objects: dict[str, Any] = field(default_factory=dict)
+    layout: str = ""
 
     def __post_init__(self) -> None:
         if not self.scenario:
@@ -82,4 +84,5 @@ class EpisodeMeta:
             software_version=rec.get("software_version", ""),
             start_time=rec.get("start_time", ""),
             initial_objects=json.loads(rec.get("initial_objects", "{}") or "{}"),
+            layout=rec.get("layout", ""),
         )

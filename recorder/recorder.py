@@ -17,6 +17,7 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from recorder import files, topics
 from recorder.catalog import Catalog
@@ -147,20 +148,20 @@ class Recorder:
 
     # ---- sink ---------------------------------------------------------------------------
 
-    def add_master_joints(self, t_ns: int, q: Sequence[float], gripper: float) -> bool:
+    def add_master_joints(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool:
         """Master arm reading (500 Hz). q: (7,) [rad]; gripper: command 0/1 or width [m]."""
         return self._joints(topics.MASTER_JOINT_STATES, t_ns, q, gripper, None, None)
 
-    def add_slave_command(self, t_ns: int, q: Sequence[float], gripper: float) -> bool:
+    def add_slave_command(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool:
         """Slave joint command (1 kHz). q: (7,) [rad]; gripper: command 0 open / 1 closed."""
         return self._joints(topics.SLAVE_JOINT_COMMANDS, t_ns, q, gripper, None, None)
 
     def add_slave_state(
         self,
         t_ns: int,
-        q: Sequence[float],
-        dq: Sequence[float],
-        tau: Sequence[float],
+        q: npt.ArrayLike,
+        dq: npt.ArrayLike,
+        tau: npt.ArrayLike,
         gripper_width: float,
     ) -> bool:
         """Slave joint state (1 kHz). q [rad], dq [rad/s], tau [N m]: (7,); gripper_width [m]."""
@@ -227,7 +228,7 @@ class Recorder:
             tfs[child] = (parent, Mm)
         return self._submit(("tf", topics.TF, t_ns, tfs), 200 * len(tfs))
 
-    def add_action(self, t_ns: int, action: Sequence[float]) -> bool:
+    def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool:
         """Action at the policy rate: (7,) = EE delta [m] (3), axis-angle [rad] (3), gripper."""
         a = _vec(action, topics.ACTION_DIM, "action")
         return self._submit(("action", topics.ACTION, t_ns, a), 100)
@@ -236,8 +237,8 @@ class Recorder:
         self,
         t_ns: int,
         *,
-        dq_nominal: Sequence[float],
-        dq_safe: Sequence[float],
+        dq_nominal: npt.ArrayLike,
+        dq_safe: npt.ArrayLike,
         intervened: bool,
         intervention: float,
         active_constraints: Sequence[str] = (),

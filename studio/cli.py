@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "studio.commands.snapshot",
     "studio.commands.bench",
     "studio.commands.dataset",
+    "studio.commands.collect",
     "studio.commands.train",
 )
 

@@ -2,10 +2,9 @@
 
 Visual meshes: the COLLADA files converted once into cached OBJ parts (`meshes.py`).
 Collision: the URDF's STL meshes (MuJoCo takes their convex hulls) and the finger boxes.
-The SLAVE arm is joint-impedance controlled in physics: a position actuator per joint (the
-PD, with force limits = the URDF efforts) plus gravity compensation routed through the
-actuators (`gravcomp` on the bodies, `actuatorgravcomp` on the joints). The MASTER arm is
-kinematic: its joints are written by the operator, it never touches anything.
+The SLAVE arm has a torque motor per joint (limits = the URDF efforts), driven at every 1 ms
+step by the joint impedance law of `impedance.py`. The MASTER arm is kinematic: its joints are
+written by the operator, it has no actuators and never touches anything.
 """
 
 from __future__ import annotations
@@ -29,9 +28,6 @@ from studio.sim import groups
 from studio.sim.meshes import visual_parts
 from studio.sim.urdf import Geometry, Joint, Urdf, read_urdf
 
-# Joint impedance of the slave [N m / rad], damping ratio ~1 with the link inertias + armature.
-SLAVE_KP = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)
-SLAVE_KV = (50.0, 50.0, 50.0, 50.0, 20.0, 15.0, 5.0)
 ARMATURE = 0.1
 FINGER_FORCE_N = 70.0
 HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_hand_tcp")
@@ -148,7 +144,7 @@ def _add_tool(
     T = T_flange_tool()
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, T[:3, :3].ravel())
-    tool = flange.add_body(name=names.body(f"tool_{ee.name}"), quat=quat, gravcomp=1.0)
+    tool = flange.add_body(name=names.body(f"tool_{ee.name}"), quat=quat)
     tool.add_site(
         name=names.tcp_site, pos=(0, 0, ee.tcp_offset_m), size=[0.005] * 3, group=groups.COLLISION
     )
@@ -196,7 +192,6 @@ def add_panda(
             name=names.body(link_name),
             pos=origin.xyz if origin else pos,
             quat=origin.quat if origin else (1, 0, 0, 0),
-            gravcomp=1.0,
         )
         if link.inertial and link.inertial.mass > 0:
             ixx, iyy, izz, ixy, ixz, iyz = link.inertial.inertia
@@ -214,7 +209,6 @@ def add_panda(
                 range=(joint.lower, joint.upper),
                 armature=ARMATURE if hinge else 0.01,
                 damping=1.0 if hinge else 5.0,
-                actgravcomp=hinge,
             )
         _add_visuals(spec, body, link.visuals, visual_group)
         _add_collisions(spec, body, link.collisions, collide=slave)
@@ -229,17 +223,15 @@ def add_panda(
 
     joints = {j.name: j for j in urdf.joints}
     for i, jname in enumerate(ARM_JOINTS):
-        j = joints[jname]
+        if not slave:
+            break
+        effort = joints[jname].effort
         spec.add_actuator(
             name=names.actuators[i],
             target=names.joint(i),
             trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            gainprm=[SLAVE_KP[i]] + [0] * 9,
-            biasprm=[0, -SLAVE_KP[i], -SLAVE_KV[i]] + [0] * 7,
-            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-            ctrlrange=(j.lower, j.upper),
-            forcerange=(-j.effort, j.effort),
-            forcelimited=True,
+            gainprm=[1.0] + [0] * 9,
+            ctrlrange=(-effort, effort),
             ctrllimited=True,
         )
     if end_effector.uses_hand:

@@ -18,6 +18,7 @@ from policy.safety import workcells as wc
 from policy.safety.panda import FINGER_OPEN_M, end_effector
 from studio.errors import StudioError
 from studio.sim import groups
+from studio.sim.impedance import JointImpedance
 from studio.sim.robot import ArmNames, add_panda
 from studio.sim.scenarios import make_scenario
 from studio.sim.scenarios.base import Scenario
@@ -73,7 +74,8 @@ def build_spec(scenario: Scenario) -> tuple[mujoco.MjSpec, ArmNames, ArmNames]:
     spec.compiler.degree = False
     spec.option.timestep = TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.noslip_iterations = 0
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # grasps hold: pyramidal cones slip
+    spec.option.impratio = 10.0
     spec.stat.extent = 2.0
     spec.stat.center = (0.4, 0.0, 0.2)
     spec.visual.map.znear = 0.005  # x extent: 1 cm
@@ -179,7 +181,9 @@ class World:
         self._master_qadr = np.array([self.model.joint(j).qposadr[0] for j in self.master.joints])
         self._master_dadr = np.array([self.model.joint(j).dofadr[0] for j in self.master.joints])
         self._slave_act = np.array([self.model.actuator(a).id for a in self.slave.actuators])
-        self._master_act = np.array([self.model.actuator(a).id for a in self.master.actuators])
+        self.impedance = JointImpedance(
+            self.home_q, self.model.actuator_ctrlrange[self._slave_act, 1]
+        )
         self.has_fingers = ee_has_fingers = end_effector(self.scenario.end_effector).uses_hand
         self._grip_act = (
             (
@@ -202,12 +206,9 @@ class World:
     def reset(self) -> None:
         mujoco.mj_resetData(self.model, self.data)
         q = self.home_q
-        for qadr, act in (
-            (self._slave_qadr, self._slave_act),
-            (self._master_qadr, self._master_act),
-        ):
-            self.data.qpos[qadr] = q
-            self.data.ctrl[act] = q
+        self.data.qpos[self._slave_qadr] = q
+        self.data.qpos[self._master_qadr] = q
+        self.impedance.set_point(q)
         if self._grip_act is not None:
             for prefix in (self.slave, self.master):
                 for j in prefix.finger_joints:
@@ -215,9 +216,15 @@ class World:
             self.data.ctrl[list(self._grip_act)] = FINGER_OPEN_M
         mujoco.mj_forward(self.model, self.data)
 
-    def set_slave_command(self, q_cmd: np.ndarray, gripper_closed: bool | None = None) -> None:
-        """The slave's joint-impedance set point [rad] (and gripper), held until the next one."""
-        self.data.ctrl[self._slave_act] = q_cmd
+    def set_slave_command(
+        self,
+        q_cmd: np.ndarray,
+        gripper_closed: bool | None = None,
+        qd_cmd: np.ndarray | None = None,
+    ) -> None:
+        """The slave's joint-impedance set point [rad] (velocity [rad/s], and gripper), held
+        until the next command."""
+        self.impedance.set_point(q_cmd, qd_cmd)
         if gripper_closed is not None and self._grip_act is not None:
             self.data.ctrl[self._grip_act[0]] = 0.0 if gripper_closed else FINGER_OPEN_M
 
@@ -225,7 +232,6 @@ class World:
         """Place the kinematic master arm at `q` [rad]."""
         self.data.qpos[self._master_qadr] = q
         self.data.qvel[self._master_dadr] = 0.0
-        self.data.ctrl[self._master_act] = q
         if gripper_closed is not None and self._grip_act is not None:
             self.data.ctrl[self._grip_act[1]] = 0.0 if gripper_closed else FINGER_OPEN_M
 
@@ -240,10 +246,16 @@ class World:
 
     def step(self, n: int = 1) -> None:
         """Advance physics by `n` 1 ms steps; the master stays where it was put."""
-        q_master = self.data.qpos[self._master_qadr].copy()
-        mujoco.mj_step(self.model, self.data, nstep=n)
-        self.data.qpos[self._master_qadr] = q_master
-        self.data.qvel[self._master_dadr] = 0.0
+        m, d = self.model, self.data
+        q_master = d.qpos[self._master_qadr].copy()
+        for _ in range(n):
+            mujoco.mj_step1(m, d)  # positions and velocities: qfrc_bias at the current state
+            d.ctrl[self._slave_act] = self.impedance.torque(
+                d.qpos[self._slave_qadr], d.qvel[self._slave_dadr], d.qfrc_bias[self._slave_dadr]
+            )
+            mujoco.mj_step2(m, d)
+            d.qpos[self._master_qadr] = q_master
+            d.qvel[self._master_dadr] = 0.0
 
     def snapshot(self) -> mujoco.MjData:
         """A copy of the state for renderers on other threads."""

@@ -26,6 +26,7 @@ TARGET_MASS_KG = 0.05
 LITTER_RGBA = (0.86, 0.87, 0.89, 1.0)
 BOX_RGBA = (0.25, 0.55, 0.45, 1.0)
 WALL_MARGIN_M = 0.06
+TARGET_BACK_MARGIN_M = 0.155
 
 
 class Buried(Scenario):
@@ -39,11 +40,13 @@ class Buried(Scenario):
         r = self.rng
         cx, cy = wc.LITTER_BOX_CENTER_XY_M
         ix, iy = wc.LITTER_BOX_INNER_HALF_M
+        # Where a scoop coming from the robot's side can reach under the target without
+        # touching the walls (the blade is 10 cm long and approaches along +x).
         self.target_xy = (
-            float(cx + r.uniform(-ix + WALL_MARGIN_M, ix - WALL_MARGIN_M)),
+            float(cx + r.uniform(-ix + TARGET_BACK_MARGIN_M, ix - WALL_MARGIN_M)),
             float(cy + r.uniform(-iy + WALL_MARGIN_M, iy - WALL_MARGIN_M)),
         )
-        self.target_yaw = float(r.uniform(0, np.pi))
+        self.target_yaw = float(r.uniform(np.pi / 2 - 0.4, np.pi / 2 + 0.4))
         self.target_c = float(r.uniform(48.0, 52.0))
         self.seconds_since_burial = float(r.uniform(180.0, 600.0))
         self.target_z = wc.LITTER_SURFACE_Z_M - wc.BURIAL_DEPTH_M - TARGET_RADIUS_M

@@ -16,7 +16,7 @@ from policy.safety.primitives import Cylinder, Primitive, translation
 from studio.sim import groups
 from studio.sim.scenarios.base import Scenario, SceneObject, ThermalSurface
 
-BOTTLE_RADIUS_M = 0.035
+BOTTLE_RADIUS_M = 0.031
 BOTTLE_HALF_HEIGHT_M = 0.095
 CAP_RADIUS_M = 0.016
 CAP_HALF_HEIGHT_M = 0.012

@@ -1,0 +1,133 @@
+"""One scripted demonstration, end to end: world -> scripted operator -> teleop -> recorder.
+
+The studio's Record button and `safenight collect` record through the same `TeleopSession`
+and `recorder.Recorder` calls; only who moves the master target differs.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from policy.safety.filter import SafetyFilter
+from recorder import EpisodeMeta, Recorder
+from studio import __version__
+from studio.sim.scene import World, WorldConfig
+from studio.sim.sensors import SensorRig
+from studio.teleop.scripted import expert_for
+from studio.teleop.session import TeleopSession
+
+log = logging.getLogger(__name__)
+CHECK_EVERY_STEPS = 10
+SETTLE_S = 0.3
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    success: bool
+    duration_s: float
+    h_min_m: float  # closest approach of the slave's collision spheres to the modelled constraints
+    contacts: tuple[str, ...] = ()  # slave contacts with constraint geometry (must be none)
+    counts: dict[str, int] = field(default_factory=dict)
+    episode_id: str | None = None
+
+
+def episode_meta(world: World, *, operator: str) -> EpisodeMeta:
+    objects = {}
+    for obj in world.scenario.objects():
+        if obj.center_body:
+            b = world.data.body(obj.center_body)
+            T = np.eye(4)
+            T[:3, :3] = b.xmat.reshape(3, 3)
+            T[:3, 3] = b.xpos
+            objects[obj.name] = {"T_world_object": T.tolist(), "temperature_c": obj.temperature_c}
+    s = world.scenario
+    return EpisodeMeta(
+        scenario=s.name,
+        prompt=s.prompt,
+        seed=world.config.seed,
+        lighting=world.config.lighting,
+        operator=operator,
+        end_effector=s.end_effector,
+        software_version=__version__,
+        initial_objects=objects,
+        layout=s.variant,
+    )
+
+
+def _constraint_geoms(world: World) -> set[int]:
+    """Geoms of the scenario's modelled constraints (table, walls, obstacles)."""
+    names = {p.name for p in world.scenario.constraints()}
+    geom_names = {"table"} | {f"{n}_body" for n in names} | names | {"mirror_collision"}
+    return {g for g in range(world.model.ngeom) if world.model.geom(g).name in geom_names}
+
+
+def run_scripted_episode(
+    config: WorldConfig,
+    *,
+    recorder: Recorder | None = None,
+    sensors: bool = True,
+    operator_seed: int | None = None,
+) -> EpisodeOutcome:
+    """Record (if `recorder`) one scripted demonstration of `config`; returns its outcome."""
+    world = World(config)
+    rig = SensorRig(world) if sensors else None
+    try:
+        session = TeleopSession(world, sink=recorder, sensors=rig)
+        expert = expert_for(world, seed=config.seed if operator_seed is None else operator_seed)
+        guard = SafetyFilter.for_scenario(
+            world.scenario.name,
+            distractor_present="distractor" in world.scenario.variant,
+            mirror_present=world.scenario.variant == "mirror",
+        )
+        watched = _constraint_geoms(world)
+        slave_geoms = {
+            g
+            for g in range(world.model.ngeom)
+            if world.model.body(world.model.geom_bodyid[g]).name.startswith("slave/")
+        }
+        if recorder is not None:
+            recorder.begin_episode(episode_meta(world, operator=expert.name))
+            if rig is not None:
+                for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
+                    cam = rig.cameras()[view]
+                    recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
+                recorder.add_transforms(
+                    0,
+                    {
+                        "rgbd_camera": rig.camera_pose("rgbd_camera"),
+                        "thermal_camera": rig.camera_pose("thermal_camera"),
+                    },
+                )
+        h_min, contacts = np.inf, set()
+        n = int(round((expert.duration_s + SETTLE_S) * 1000))
+        for i in range(n):
+            if i % 2 == 0:
+                T, grip = expert.trajectory.sample(i * 1e-3)
+                session.set_target(T, grip)
+            session.step()
+            if i % CHECK_EVERY_STEPS == 0:
+                h_min = min(h_min, float(guard.barrier_values(world.slave_q()).min()))
+                d = world.data
+                for c in d.contact[: d.ncon]:
+                    pair = {int(c.geom1), int(c.geom2)}
+                    if pair & slave_geoms and pair & watched:
+                        contacts.add("/".join(sorted(world.model.geom(g).name for g in pair)))
+        success = world.success()
+        episode_id = None
+        if recorder is not None:
+            summary = recorder.save_episode()
+            episode_id = summary.episode_id
+            recorder.catalog.set_label(
+                episode_id,
+                "success" if success else "failure",
+                note="auto-labelled by the scenario's success predicate",
+            )
+        return EpisodeOutcome(
+            success, n / 1000, h_min, tuple(sorted(contacts)), dict(session.counts), episode_id
+        )
+    finally:
+        if rig is not None:
+            rig.close()

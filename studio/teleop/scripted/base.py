@@ -1,0 +1,62 @@
+"""Scripted expert operators: they drive the MASTER's target as a person would, never the slave.
+
+Each expert plans waypoints from the scenario's true state (what a human operator sees), with a
+reaction pause at the start, min-jerk segments and hand tremor (`minjerk.py`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from studio.sim.scene import World
+from studio.teleop.minjerk import TargetTrajectory, Waypoint
+from studio.teleop.session import TeleopSession
+
+
+class ScriptedOperator(ABC):
+    scenario: ClassVar[str]
+    name: ClassVar[str] = "scripted"
+
+    def __init__(self, world: World, *, seed: int = 0):
+        self.world = world
+        self.rng = np.random.default_rng([seed, 0x0BE7])
+        start = _tcp_pose(world)
+        pause = float(self.rng.uniform(0.2, 0.5))  # reaction time
+        self.trajectory = TargetTrajectory(
+            start, self.plan(start), rng=self.rng, start_pause_s=pause
+        )
+
+    @abstractmethod
+    def plan(self, start: np.ndarray) -> list[Waypoint]:
+        """Waypoints of the demonstration (TCP poses in the base frame)."""
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+    def drive(self, session: TeleopSession, *, settle_s: float = 0.3, paced: bool = False) -> bool:
+        """Run the whole demonstration through `session`; returns the scenario's success."""
+        n = int(round((self.duration_s + settle_s) * 1000))
+        for _ in range(n):
+            if session.step_index % 2 == 0:  # the operator's hand moves the master target
+                T, grip = self.trajectory.sample(session.step_index * 1e-3)
+                session.set_target(T, grip)
+            session.step()
+            if paced:
+                pass
+        return self.world.success()
+
+
+def _tcp_pose(world: World) -> np.ndarray:
+    site = world.data.site(world.slave.tcp_site)
+    T = np.eye(4)
+    T[:3, :3] = site.xmat.reshape(3, 3)
+    T[:3, 3] = site.xpos
+    return T
+
+
+def jitter(rng: np.random.Generator, scale_m: float) -> np.ndarray:
+    return rng.uniform(-scale_m, scale_m, size=3)

@@ -1,0 +1,138 @@
+"""One teleoperation session: the 1 ms loop of the master -> slave pipeline.
+
+Per physics step (1 ms of simulated time, the clock):
+  every 2 ms  the master follower solves one IK step       -> sink.add_master_joints (500 Hz)
+  every 1 ms  the bridge emits a slave command              -> sink.add_slave_command (1 kHz)
+              physics steps; the slave's state is read      -> sink.add_slave_state   (1 kHz)
+  at 30 Hz    the three views are rendered (if a rig)        -> sink.add_camera_frames
+  at 10 Hz    the previous action label is completed        -> sink.add_action
+Timestamps are simulated time from the episode start, on the 1 ms / 2 ms grids. `run(seconds)`
+runs as fast as the machine allows (batch); `run(seconds, paced=True)` keeps pace with the wall
+clock (interactive). The rates are the same either way.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from policy.safety.panda import end_effector
+from studio.sim.scene import World
+from studio.sim.sensors import Frames, SensorRig
+from studio.teleop.actions import ee_delta_action
+from studio.teleop.bridge import MasterSlaveBridge
+from studio.teleop.master import MasterFollower
+from studio.teleop.rates import MASTER_EVERY, POLICY_EVERY, STEP_NS, camera_due
+from studio.teleop.sink import TeleopSink
+
+log = logging.getLogger(__name__)
+
+
+class TeleopSession:
+    """Drives `world` from operator targets. Not thread-safe: the physics thread owns it."""
+
+    def __init__(
+        self, world: World, *, sink: TeleopSink | None = None, sensors: SensorRig | None = None
+    ):
+        self.world = world
+        self.sink = sink
+        self.sensors = sensors
+        self.master = MasterFollower(end_effector(world.scenario.end_effector), world.home_q)
+        self.bridge = MasterSlaveBridge(world.home_q)
+        self.step_index = 0
+        self.last_frames: Frames | None = None
+        self._label_pose: np.ndarray | None = None
+        self._label_gripper = False
+        self._frame_index = 0
+        self.counts = {"master": 0, "command": 0, "state": 0, "frames": 0, "actions": 0}
+
+    @property
+    def t_ns(self) -> int:
+        return self.step_index * STEP_NS
+
+    def T_base_slave_tcp(self) -> np.ndarray:
+        site = self.world.data.site(self.world.slave.tcp_site)
+        T = np.eye(4)
+        T[:3, :3] = site.xmat.reshape(3, 3)
+        T[:3, 3] = site.xpos
+        return T
+
+    def set_target(self, T_base_tcp: np.ndarray, gripper_closed: bool | None = None) -> None:
+        self.master.set_target(T_base_tcp, gripper_closed)
+
+    def step(self) -> None:
+        """Advance one 1 ms physics step through the whole pipeline."""
+        t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
+        if self.step_index % MASTER_EVERY == 0:
+            q_master = self.master.step()
+            world.set_master(q_master, grip)
+            self.bridge.push_reading(q_master)
+            self.counts["master"] += 1
+            if sink is not None:
+                sink.add_master_joints(t_ns, q_master, float(grip))
+        if self.step_index % POLICY_EVERY == 0:
+            self._label_action(t_ns)
+        if self.sensors is not None and camera_due(self.step_index):
+            self._render(t_ns)
+        q_cmd = self.bridge.next_command()
+        world.set_slave_command(q_cmd, grip, qd_cmd=self.bridge.qd_cmd)
+        self.counts["command"] += 1
+        if sink is not None:
+            sink.add_slave_command(t_ns, q_cmd, float(grip))
+        world.step(1)
+        self.step_index += 1
+        self.counts["state"] += 1
+        if sink is not None:
+            d = world.data
+            sink.add_slave_state(
+                self.t_ns,
+                world.slave_q(),
+                world.slave_qd(),
+                d.actuator_force[world._slave_act],
+                self.gripper_width(),
+            )
+        # state after the step carries the next tick's time: the 1 kHz grid t = (i + 1) ms
+
+    def gripper_width(self) -> float:
+        if not self.world.has_fingers:
+            return 0.0
+        return float(sum(self.world.data.joint(j).qpos[0] for j in self.world.slave.finger_joints))
+
+    def _label_action(self, t_ns: int) -> None:
+        pose = self.T_base_slave_tcp()
+        if self._label_pose is not None:
+            a = ee_delta_action(self._label_pose, pose, self._label_gripper)
+            self.counts["actions"] += 1
+            if self.sink is not None:
+                self.sink.add_action(t_ns - POLICY_EVERY * STEP_NS, a)
+        self._label_pose, self._label_gripper = pose, self.master.gripper_closed
+
+    def _render(self, t_ns: int) -> None:
+        assert self.sensors is not None
+        frames = self.sensors.render(self.world.data, self._frame_index)
+        self._frame_index += 1
+        self.last_frames = frames
+        self.counts["frames"] += 1
+        if self.sink is not None:
+            self.sink.add_camera_frames(
+                t_ns,
+                rgb=frames.rgb,
+                thermal=frames.thermal_rgb,
+                depth=frames.depth_rgb,
+                temperature_c=frames.thermal_c,
+                depth_m=frames.depth_m,
+            )
+            self.sink.add_transforms(t_ns, {"slave_ee": self.T_base_slave_tcp()})
+
+    def run(self, seconds: float, *, paced: bool = False) -> None:
+        """Run `seconds` of simulated time (whole milliseconds)."""
+        n = int(round(seconds * 1000))
+        t_wall0, i0 = time.perf_counter(), self.step_index
+        for _ in range(n):
+            self.step()
+            if paced:
+                ahead = (self.step_index - i0) * 1e-3 - (time.perf_counter() - t_wall0)
+                if ahead > 0.002:
+                    time.sleep(ahead)

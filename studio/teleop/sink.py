@@ -1,0 +1,44 @@
+"""What the teleoperation pipeline offers a recorder: every reading with its simulated time.
+
+`recorder.Recorder` satisfies this protocol as it is; tests use an in-memory sink.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+
+class TeleopSink(Protocol):
+    def add_master_joints(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool: ...
+
+    def add_slave_command(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool: ...
+
+    def add_slave_state(
+        self,
+        t_ns: int,
+        q: npt.ArrayLike,
+        dq: npt.ArrayLike,
+        tau: npt.ArrayLike,
+        gripper_width: float,
+    ) -> bool: ...
+
+    def add_camera_frames(
+        self,
+        t_ns: int,
+        *,
+        rgb: np.ndarray | None = None,
+        thermal: np.ndarray | None = None,
+        depth: np.ndarray | None = None,
+        temperature_c: np.ndarray | None = None,
+        depth_m: np.ndarray | None = None,
+    ) -> bool: ...
+
+    def add_transforms(
+        self, t_ns: int, T_parent_frames: Mapping[str, np.ndarray], *, parent: str = ...
+    ) -> bool: ...
+
+    def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool: ...
