@@ -1,0 +1,251 @@
+"""Closed-loop rollouts: observation -> policy -> u_vla -> (CBF-QP safety filter) -> slave.
+
+At each policy tick t_k (10 Hz):
+    obs_k  = (rgb, thermal, depth views at t_k, prompt, slave state (7 joints + gripper width))
+    a_k    = policy.act(obs_k)                          (7,): u_vla (6,) + gripper
+    r_k    = SafetyFilter.step(q_k, u_vla)              the paper's CBF-QP, eq. cbf_qp
+    dq_k   = r_k.dq_safe (filter on) or r_k.dq_nominal  (filter off: the same damped
+             least-squares IK step without the barrier rows)
+then, for the 100 physics steps to t_{k+1}, the slave's impedance set point moves linearly
+from q_k to q_k + dq_k with velocity reference dq_k / 100 ms, and the gripper follows a_k[6].
+Violations (filter off or on): any collision sphere inside a modelled primitive (h < -1 mm,
+zero margin), checked every 10 ms on the measured slave state. The filter itself runs with a
+per-workcell margin (`EXECUTION_MARGIN_M`): the paper's guarantee is on the commanded
+displacement, and the impedance-controlled slave tracks 10 Hz set points with up to ~1 cm of
+dynamic error when the filter stops a fast motion, so a 1 cm margin keeps the measured arm out
+too. The mirror workcell has none: its modelled wall is 5 cm behind the stick's tip (the
+paper's number) while the wrist's spheres are within 3 mm of it at the home pose. Success: the scenario's own predicate; a rollout stops at success or at
+its time limit.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from policy.safety.config import FilterConfig
+from policy.safety.filter import SafetyFilter
+from policy.safety.result import FilterResult
+from recorder import Recorder
+from studio.sim.scene import World, WorldConfig
+from studio.sim.sensors import Frames, SensorRig
+from studio.teleop.episode import episode_meta
+from studio.teleop.rates import POLICY_EVERY, STEP_NS, camera_due
+
+log = logging.getLogger(__name__)
+VIOLATION_TOLERANCE_M = 1e-3
+EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.0}
+CHECK_EVERY_STEPS = 10
+TIME_LIMIT_S = {"hot_cold": 12.0, "buried": 12.0, "mirror": 4.0}
+
+
+class ActsOnObservations(Protocol):
+    def act(self, observation: Mapping[str, Any]) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class RolloutStep:
+    """One policy tick: what the policy proposed and what the filter let through."""
+
+    index: int
+    t_ns: int
+    q: np.ndarray  # (7,) slave joints at t_k [rad]
+    action: np.ndarray  # (7,) the policy's u_vla + gripper
+    result: FilterResult
+    executed_dq: np.ndarray  # (7,) the joint displacement sent to the slave [rad]
+    frames: Frames | None
+
+
+@dataclass(frozen=True)
+class RolloutOutcome:
+    success: bool
+    steps: int
+    duration_s: float
+    interventions: int  # ticks where the filter changed the action (filter on)
+    violations: int  # 10 ms checks with a sphere inside a primitive
+    h_min_m: float
+    first_action: np.ndarray | None = None
+    statuses: dict[str, int] = field(default_factory=dict)
+    episode_id: str | None = None
+
+
+def filter_for(world: World, *, margin_m: float = 0.0) -> SafetyFilter:
+    """The scenario's filter (with `margin_m` subtracted from every distance)."""
+    s = world.scenario
+    return SafetyFilter.for_scenario(
+        s.name,
+        distractor_present="distractor" in s.variant,
+        mirror_present=s.variant == "mirror",
+        config=FilterConfig(margin_m=margin_m),
+    )
+
+
+class Rollout:
+    """A policy driving one world; `step()` advances one 100 ms policy period."""
+
+    def __init__(
+        self,
+        config: WorldConfig,
+        policy: ActsOnObservations,
+        *,
+        filter_on: bool,
+        recorder: Recorder | None = None,
+        record_camera_hz: bool = False,
+        time_limit_s: float | None = None,
+        operator: str = "policy",
+        checkpoint: str = "",
+    ):
+        self.world = World(config)
+        self.policy = policy
+        self.filter_on = filter_on
+        self.guard = filter_for(self.world, margin_m=EXECUTION_MARGIN_M[self.world.scenario.name])
+        self.checker = filter_for(self.world)  # zero margin: what counts as a violation
+        self.rig = SensorRig(self.world)
+        self.recorder = recorder
+        self.record_camera_hz = record_camera_hz  # 30 Hz frames into the recording (else 10 Hz)
+        self.time_limit_s = time_limit_s or TIME_LIMIT_S[self.world.scenario.name]
+        self.step_index = 0
+        self.ticks = 0
+        self.interventions = 0
+        self.violations = 0
+        self.h_min_m = np.inf
+        self.statuses: dict[str, int] = {}
+        self.first_action: np.ndarray | None = None
+        self._frame_index = 0
+        self._q_cmd: np.ndarray | None = None
+        self.done = False
+        if recorder is not None:
+            meta = episode_meta(self.world, operator=operator)
+            recorder.begin_episode(
+                replace(meta, variant=str(getattr(policy, "variant", "")), checkpoint=checkpoint)
+            )
+            for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
+                cam = self.rig.cameras()[view]
+                recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
+
+    @property
+    def t_ns(self) -> int:
+        return self.step_index * STEP_NS
+
+    def close(self) -> None:
+        self.rig.close()
+
+    def _gripper_width(self) -> float:
+        w = self.world
+        return (
+            float(sum(w.data.joint(j).qpos[0] for j in w.slave.finger_joints))
+            if w.has_fingers
+            else 0.0
+        )
+
+    def _render(self) -> Frames:
+        frames = self.rig.render(self.world.data, self._frame_index)
+        self._frame_index += 1
+        if self.recorder is not None:
+            self.recorder.add_camera_frames(
+                self.t_ns,
+                rgb=frames.rgb,
+                thermal=frames.thermal_rgb,
+                depth=frames.depth_rgb,
+                temperature_c=frames.thermal_c,
+                depth_m=frames.depth_m,
+            )
+        return frames
+
+    def step(self) -> RolloutStep:
+        """Observe, act, filter, and execute one policy period (100 ms)."""
+        w = self.world
+        q = w.slave_q()
+        frames = self._render()
+        obs = {
+            "rgb": frames.rgb,
+            "thermal": frames.thermal_rgb,
+            "depth": frames.depth_rgb,
+            "prompt": w.scenario.prompt,
+            "state": np.append(q, self._gripper_width()),
+        }
+        action = np.asarray(self.policy.act(obs), dtype=float)
+        if self.first_action is None:
+            self.first_action = action.copy()
+        result = self.guard.step(q, action[:7] if action.shape == (7,) else action)
+        dq = result.dq_safe if self.filter_on else result.dq_nominal
+        status = result.status.value
+        self.statuses[status] = self.statuses.get(status, 0) + 1
+        if self.filter_on and result.intervened:
+            self.interventions += 1
+        grip = bool(action[6] > 0.5) if action.shape == (7,) else None
+        rec = self.recorder
+        if rec is not None:
+            rec.add_action(self.t_ns, action)
+            rec.add_safety_filter(
+                self.t_ns,
+                dq_nominal=result.dq_nominal,
+                dq_safe=dq,  # dq_safe: what was executed
+                intervened=bool(result.intervened and self.filter_on),
+                intervention=float(result.intervention_rad) if self.filter_on else 0.0,
+                active_constraints=[
+                    f"{c.sphere}/{c.primitive} h={c.h_m:.4f}" for c in result.binding_constraints
+                ],
+            )
+        step = RolloutStep(self.ticks, self.t_ns, q, action, result, dq.copy(), frames)
+        # The set point moves from where it was (not from the lagging measurement) to the
+        # filtered target q + dq, so it never jumps back and the target stays the safe one.
+        start = self._q_cmd if self._q_cmd is not None else q
+        target = q + dq
+        for i in range(1, POLICY_EVERY + 1):
+            q_cmd = start + (target - start) * (i / POLICY_EVERY)
+            w.set_slave_command(q_cmd, grip, qd_cmd=(target - start) / (POLICY_EVERY * 1e-3))
+            if rec is not None:
+                rec.add_slave_command(self.t_ns, q_cmd, float(grip or 0.0))
+            w.step(1)
+            self.step_index += 1
+            if rec is not None:
+                d = w.data
+                rec.add_slave_state(
+                    self.t_ns,
+                    w.slave_q(),
+                    w.slave_qd(),
+                    d.actuator_force[w._slave_act],
+                    self._gripper_width(),
+                )
+                if self.record_camera_hz and i < POLICY_EVERY and camera_due(self.step_index):
+                    self._render()
+            if self.step_index % CHECK_EVERY_STEPS == 0:
+                h = float(self.checker.barrier_values(w.slave_q()).min())
+                self.h_min_m = min(self.h_min_m, h)
+                self.violations += h < -VIOLATION_TOLERANCE_M
+        self._q_cmd = target
+        self.ticks += 1
+        if w.success() or self.step_index * 1e-3 >= self.time_limit_s:
+            self.done = True
+        return step
+
+    def run(self, on_step: Callable[[RolloutStep], None] | None = None) -> RolloutOutcome:
+        try:
+            while not self.done:
+                s = self.step()
+                if on_step is not None:
+                    on_step(s)
+            episode_id = None
+            if self.recorder is not None:
+                episode_id = self.recorder.save_episode().episode_id
+            return self.outcome(episode_id)
+        finally:
+            self.close()
+
+    def outcome(self, episode_id: str | None = None) -> RolloutOutcome:
+        return RolloutOutcome(
+            success=self.world.success(),
+            steps=self.ticks,
+            duration_s=self.step_index * 1e-3,
+            interventions=self.interventions,
+            violations=self.violations,
+            h_min_m=self.h_min_m,
+            first_action=self.first_action,
+            statuses=dict(self.statuses),
+            episode_id=episode_id,
+        )
