@@ -14,8 +14,8 @@ per-workcell margin (`EXECUTION_MARGIN_M`): the paper's guarantee is on the comm
 displacement, and the impedance-controlled slave tracks 10 Hz set points with up to ~1 cm of
 dynamic error when the filter stops a fast motion, so a 1 cm margin keeps the measured arm out
 too. The mirror workcell has none: its modelled wall is 5 cm behind the stick's tip (the
-paper's number) while the wrist's spheres are within 3 mm of it at the home pose. Success: the scenario's own predicate; a rollout stops at success or at
-its time limit.
+paper's number) while the wrist's spheres are within 3 mm of it at the home pose.
+Success: the scenario's own predicate; a rollout stops at success or at its time limit.
 """
 
 from __future__ import annotations
