@@ -1,0 +1,308 @@
+"""`safenight eval | eval-sweep | attention | reproduce`: the paper's Table I protocol in
+simulation (studio/eval), one cell, the whole sweep with its report, the attention ablation, and
+the end-to-end pipeline (collect -> train the four variants -> sweep -> report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from studio.errors import StudioError
+
+SCENARIOS = ("hot_cold", "buried", "mirror")
+CASES = ("hot_cold", "buried", "single_box", "mirror")  # mirrors studio.eval.protocol.CASES
+LIGHTINGS = ("normal", "dim")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("eval", help="evaluate one checkpoint in one Table I cell")
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="run folder, or oracle")
+    p.add_argument("--scenario", required=True, choices=SCENARIOS)
+    p.add_argument(
+        "--case",
+        default=None,
+        choices=("single_box", "mirror"),
+        help="mirror only: 3a single_box or 3b mirror (default mirror)",
+    )
+    p.add_argument("--lighting", default="normal", choices=LIGHTINGS)
+    p.add_argument("--filter", default="on", choices=("on", "off"), help="the CBF-QP filter")
+    p.add_argument("--trials", type=int, default=None, help="N (default: the paper's 50 / 20)")
+    p.add_argument("--seed", type=int, default=0, help="world seed of the first trial")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument(
+        "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_eval)
+
+    p = sub.add_parser("eval-sweep", help="the Table I sweep over a folder of runs, and its report")
+    p.add_argument(
+        "--runs", required=True, metavar="RUNS_DIR", help="RUNS_DIR/[<scenario>/]<variant>/"
+    )
+    p.add_argument("--out", required=True, metavar="REPORT_DIR", help="trials.jsonl + results.*")
+    p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
+    p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    p.add_argument("--lightings", nargs="+", default=list(LIGHTINGS), choices=LIGHTINGS)
+    p.add_argument("--filters", nargs="+", default=["off", "on"], choices=("off", "on"))
+    p.add_argument("--seed", type=int, default=0, help="world seed of trial 0 of every cell")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument("--oracle", action="store_true", help="add the scripted expert's ceiling row")
+    p.add_argument(
+        "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
+    )
+    p.add_argument("--docs", type=Path, default=None, help="also write the Markdown report here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_sweep)
+
+    p = sub.add_parser("attention", help="attention ablation: E, r and hot-object mass +- thermal")
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="an rgbt / rgbtd run")
+    p.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="overlays + attention.json"
+    )
+    p.add_argument("--episodes", type=int, default=10, help="hot_cold seeds (paper: 10)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_attention)
+
+    p = sub.add_parser("reproduce", help="collect, train the four variants, sweep, report")
+    p.add_argument("--scenario", required=True, choices=SCENARIOS)
+    p.add_argument("--preset", default="cpu", choices=("cpu", "paper", "tiny"))
+    p.add_argument("--out", type=Path, default=None, help="default out/reproduce/<scenario>")
+    p.add_argument("--episodes", type=int, default=24, help="scripted demonstrations")
+    p.add_argument("--steps", type=int, default=None, help="training steps (preset default)")
+    p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
+    p.add_argument("--variants", nargs="+", default=["rgb", "rgbd", "rgbt", "rgbtd"])
+    p.add_argument("--jobs", type=int, default=1, help="sweep worker processes")
+    p.add_argument("--device", default="cpu", help="training device: cpu, cuda, auto")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
+    )
+    p.add_argument("--docs", type=Path, default=None, help="also write the Markdown report here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_reproduce)
+
+
+def _command_line() -> str:
+    return "safenight " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "safenight"
+
+
+def _check_jobs(args: argparse.Namespace) -> None:
+    if args.jobs < 1:
+        raise StudioError(f"--jobs must be at least 1, got {args.jobs}")
+    if getattr(args, "time_limit", None) is not None and not args.time_limit > 0:
+        raise StudioError(f"--time-limit must be > 0 seconds, got {args.time_limit}")
+
+
+@contextmanager
+def _bar(quiet: bool) -> Iterator[Any]:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=quiet,
+    ) as bar:
+        yield bar
+
+
+def _tasks_bar(bar: Any, description: str, total: int) -> Any:
+    task = bar.add_task(description, total=total, info="")
+
+    def on_record(record: dict[str, Any], done: int, total: int) -> None:
+        bar.update(
+            task, completed=done, info=f"{record['case']} {record['variant']}: {record['outcome']}"
+        )
+
+    return on_record
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from studio.eval.report import cell_dict, summarise
+    from studio.eval.sweep import ORACLE, RunRef, discover_runs, oracle_run, plan, run_tasks
+
+    _check_jobs(args)
+    if args.case is not None and args.scenario != "mirror":
+        raise StudioError(
+            f"--case applies to --scenario mirror only, got --scenario {args.scenario}"
+        )
+    case = args.scenario if args.scenario != "mirror" else (args.case or "mirror")
+    if args.checkpoint == ORACLE:
+        run: RunRef = oracle_run()
+    else:
+        folder = Path(args.checkpoint)
+        refs = [r for r in discover_runs(folder) if Path(r.path) == folder]
+        if not refs:
+            raise StudioError(f"--checkpoint {args.checkpoint!r} holds no checkpoints/step_*.pt")
+        run = replace(refs[0], scenario=None)  # evaluated where the user asks
+    tasks = plan(
+        [run],
+        trials=args.trials,
+        cases=[case],
+        lightings=[args.lighting],
+        filters=[args.filter == "on"],
+        seed=args.seed,
+        time_limit_s=args.time_limit,
+    )
+    with _bar(args.json) as bar:
+        on_record = _tasks_bar(bar, f"eval {case}", len(tasks))
+        records = []
+        for rec in run_tasks(tasks, jobs=args.jobs):
+            records.append(rec)
+            on_record(rec, len(records), len(tasks))
+    (cell,) = summarise(records)
+    out = {"checkpoint": args.checkpoint, **cell_dict(cell)}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        lo, hi = cell.wilson_95
+        print(
+            f"{case} {args.lighting} filter {args.filter} {cell.variant}: {cell.successes}/"
+            f"{cell.trials} ({100 * cell.success_rate:.0f}%, Wilson 95% {100 * lo:.0f}-"
+            f"{100 * hi:.0f}%), wrong target {cell.wrong_target}, violations {cell.violations}, "
+            f"interventions {cell.interventions}"
+        )
+    return 0
+
+
+def _write_docs(path: Path | None, report_dir: Path) -> None:
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = (report_dir / "results.md").read_text()
+        path.write_text(
+            text + f"\nFiles: `{report_dir}/results.{{csv,json,png}}`, `trials.jsonl`.\n"
+        )
+    except OSError as exc:
+        raise StudioError(f"cannot write --docs {str(path)!r} ({exc.strerror})") from None
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    from studio.eval.report import FILES, write_report
+    from studio.eval.sweep import TRIALS_FILE, discover_runs, oracle_run, plan, read_trials
+    from studio.eval.sweep import run_sweep as sweep
+
+    _check_jobs(args)
+    runs = discover_runs(args.runs) + ([oracle_run()] if args.oracle else [])
+    tasks = plan(
+        runs,
+        trials=args.trials,
+        cases=args.cases,
+        lightings=args.lightings,
+        filters=[f == "on" for f in args.filters],
+        seed=args.seed,
+        time_limit_s=args.time_limit,
+    )
+    out = Path(args.out)
+    resumed = sum(t.key in read_trials(out / TRIALS_FILE) for t in tasks)
+    with _bar(args.json) as bar:
+        records = sweep(tasks, out, jobs=args.jobs, on_record=_tasks_bar(bar, "sweep", len(tasks)))
+    meta = {
+        "command": _command_line(),
+        "trials_per_cell": args.trials or "paper (50 / 20)",
+        "seed": args.seed,
+        "runs": ", ".join(f"{r.variant}: {r.path} ({r.checkpoint})" for r in runs),
+    }
+    doc = write_report(records, out, meta)
+    _write_docs(args.docs, out)
+    summary = {
+        "out": str(out),
+        "files": [str(out / f) for f in (*FILES, TRIALS_FILE)],
+        "runs": len(runs),
+        "cells": len(doc["cells"]),
+        "trials": len(tasks),
+        "resumed": resumed,
+        "ran": len(tasks) - resumed,
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{summary['cells']} cells, {len(tasks)} trials ({resumed} resumed) -> "
+            f"{out / 'results.md'}"
+        )
+    return 0
+
+
+def run_attention(args: argparse.Namespace) -> int:
+    from studio.eval.attention import run_attention as ablate
+
+    with _bar(args.json) as bar:
+        task = bar.add_task("attention", total=args.episodes, info="")
+        summary = ablate(
+            args.checkpoint,
+            args.out,
+            episodes=args.episodes,
+            seed=args.seed,
+            on_episode=lambda k, n: bar.update(task, completed=k),
+        )
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for name in ("with_thermal", "without_thermal"):
+            m = summary[name]
+            print(
+                f"{name}: E {m['entropy']:.3f}, r {m['pearson_r']:+.3f}, hot mass "
+                f"{100 * m['hot_mass']:.1f}% (area {100 * m['hot_area']:.1f}%)"
+            )
+        print(f"overlays in {args.out}")
+    return 0
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    from studio.eval.pipeline import PipelineConfig, run_pipeline
+
+    _check_jobs(args)
+    cfg = PipelineConfig(
+        scenario=args.scenario,
+        out_dir=args.out or Path("out") / "reproduce" / args.scenario,
+        preset=args.preset,
+        episodes=args.episodes,
+        steps=args.steps,
+        trials=args.trials,
+        variants=tuple(args.variants),
+        jobs=args.jobs,
+        seed=args.seed,
+        device=args.device,
+        time_limit_s=args.time_limit,
+    )
+    with _bar(args.json) as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(stage: str, done: int, total: int, info: str) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total, info="")
+            bar.update(tasks[stage], completed=done, total=total, info=info)
+
+        doc = run_pipeline(cfg, progress, command=_command_line())
+    _write_docs(args.docs, cfg.report_dir)
+    summary = {
+        "out": str(cfg.out_dir),
+        "report": str(cfg.report_dir / "results.md"),
+        "cells": doc["cells"],
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"report: {summary['report']}")
+    return 0

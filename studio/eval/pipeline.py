@@ -1,0 +1,197 @@
+"""`safenight reproduce`: scripted demonstrations -> the four variants trained -> the sweep ->
+the report, for one scenario, in one resumable folder:
+
+    OUT/data/<scenario>/            the recorder dataset (`safenight collect`'s code path)
+    OUT/runs/<scenario>/<variant>/  one training run per variant (`safenight train`'s)
+    OUT/report/                     trials.jsonl and results.{md,csv,json,png}
+
+Every stage resumes: episodes already recorded are kept (new ones continue the seeds), a run
+resumes from its newest checkpoint (a finished one is a no-op), and the sweep skips trials
+already in trials.jsonl.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from studio.errors import StudioError
+from studio.eval.protocol import CASES, LIGHTINGS
+from studio.eval.sweep import VARIANTS
+
+log = logging.getLogger(__name__)
+
+# stage, done, total, detail
+Progress = Callable[[str, int, int, str], None]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    scenario: str
+    out_dir: Path
+    preset: str = "cpu"
+    episodes: int = 24
+    steps: int | None = None  # training steps (None: the preset's)
+    trials: int | None = None  # per cell (None: the paper's N)
+    variants: tuple[str, ...] = VARIANTS
+    lightings: tuple[str, ...] = LIGHTINGS
+    jobs: int = 1
+    seed: int = 0
+    device: str = "cpu"
+    time_limit_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.scenario not in set(CASES.values()):
+            raise StudioError(
+                f"Unknown scenario {self.scenario!r}; available: {sorted(set(CASES.values()))}"
+            )
+        if self.episodes < 1:
+            raise StudioError(f"--episodes must be at least 1, got {self.episodes}")
+        for v in self.variants:
+            if v not in VARIANTS:
+                raise StudioError(f"Unknown variant {v!r}; available: {list(VARIANTS)}")
+
+    @property
+    def data_dir(self) -> Path:
+        return self.out_dir / "data" / self.scenario
+
+    @property
+    def runs_dir(self) -> Path:
+        return self.out_dir / "runs"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.out_dir / "report"
+
+    @property
+    def cases(self) -> list[str]:
+        return [c for c, s in CASES.items() if s == self.scenario]
+
+
+def collect(cfg: PipelineConfig, progress: Progress) -> int:
+    """Record scripted demonstrations until the dataset holds `cfg.episodes`; returns how many
+    were added."""
+    from recorder import Recorder, RecorderConfig
+    from studio.sim.scenarios import scenario_class
+    from studio.sim.scene import WorldConfig
+    from studio.teleop.episode import run_scripted_episode
+
+    have = len(list(cfg.data_dir.glob("*.mcap"))) if cfg.data_dir.is_dir() else 0
+    todo = max(0, cfg.episodes - have)
+    progress("collect", have, cfg.episodes, "")
+    if not todo:
+        return 0
+    training = scenario_class(cfg.scenario).training_variants
+    recorder = Recorder.create(cfg.data_dir, config=RecorderConfig(on_backlog="block"))
+    with recorder:
+        for i in range(have, cfg.episodes):
+            seed = cfg.seed + i
+            world = WorldConfig(cfg.scenario, seed=seed, variant=training[seed % len(training)])
+            out = run_scripted_episode(world, recorder=recorder)
+            progress("collect", i + 1, cfg.episodes, "ok" if out.success else "failed")
+    return todo
+
+
+class DecodedEpisodes:
+    """An episode source whose samples are decoded once and kept: the four variants train on
+    the same samples, and decoding three JPEG views per sample otherwise dominates a CPU step."""
+
+    def __init__(self, source: Any, progress: Progress):
+        self.source, self.horizon, self._progress = source, source.horizon, progress
+        self._samples: list[Any] | None = None
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, index: int) -> Any:
+        if self._samples is None:
+            n, out = len(self.source), []
+            for i in range(n):
+                out.append(self.source[i])
+                if i % 50 == 0 or i == n - 1:
+                    self._progress("decode samples", i + 1, n, "")
+            self._samples = out
+        return self._samples[index]
+
+    def prompts(self) -> tuple[str, ...]:
+        return tuple(self.source.prompts())
+
+    def low_dim(self) -> Any:
+        return self.source.low_dim()
+
+
+def train_variants(cfg: PipelineConfig, progress: Progress) -> list[Path]:
+    """Train (or resume) one run per variant on the collected dataset."""
+    from policy.config import preset
+    from policy.data import open_source
+    from policy.train import train
+
+    runs, sources = [], {}
+    for v in cfg.variants:
+        overrides = {"steps": cfg.steps} if cfg.steps else {}
+        config = preset(cfg.preset, model={"variant": v}, **overrides)
+        h = config.model.horizon
+        if h not in sources:
+            raw = open_source(str(cfg.data_dir), horizon=h, seed=config.train.seed)
+            sources[h] = DecodedEpisodes(raw, progress)
+        source = sources[h]
+        run_dir = cfg.runs_dir / cfg.scenario / v
+        total = config.train.steps
+
+        def on_event(event: dict[str, Any], v: str = v, total: int = total) -> None:
+            if event.get("event") in ("start", "step", "done"):
+                loss = event.get("loss")
+                progress(
+                    f"train {v}",
+                    int(event["step"]),
+                    total,
+                    "" if loss is None else f"loss {loss:.3f}",
+                )
+
+        train(config, source, run_dir, device=cfg.device, on_event=on_event)
+        runs.append(run_dir)
+    return runs
+
+
+def run_pipeline(
+    cfg: PipelineConfig, progress: Progress, *, command: str = "safenight reproduce"
+) -> dict[str, Any]:
+    """All stages; returns the report's JSON document."""
+    from studio.eval.report import write_report
+    from studio.eval.sweep import discover_runs, plan, run_sweep
+
+    collect(cfg, progress)
+    train_variants(cfg, progress)
+    runs = [r for r in discover_runs(cfg.runs_dir) if r.scenario == cfg.scenario]
+    runs = [r for r in runs if r.variant in cfg.variants]
+    tasks = plan(
+        runs,
+        trials=cfg.trials,
+        cases=cfg.cases,
+        lightings=cfg.lightings,
+        seed=cfg.seed,
+        time_limit_s=cfg.time_limit_s,
+    )
+    progress("sweep", 0, len(tasks), "")
+    records = run_sweep(
+        tasks,
+        cfg.report_dir,
+        jobs=cfg.jobs,
+        on_record=lambda rec, done, total: progress("sweep", done, total, rec["outcome"]),
+    )
+    return write_report(records, cfg.report_dir, meta_for(cfg, runs, command))
+
+
+def meta_for(cfg: PipelineConfig, runs: Sequence[Any], command: str) -> dict[str, Any]:
+    return {
+        "command": command,
+        "preset": cfg.preset,
+        "trials_per_cell": cfg.trials or "paper (50 / 20)",
+        "seed": cfg.seed,
+        "runs": ", ".join(f"{r.variant}: {r.path} ({r.checkpoint})" for r in runs),
+        "note": f"{cfg.episodes} scripted demonstrations of {cfg.scenario}; "
+        f"training steps {cfg.steps or 'preset default'}",
+    }

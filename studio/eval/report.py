@@ -1,0 +1,267 @@
+"""The sweep's report: Table I in the paper's layout next to the paper's numbers, as Markdown,
+CSV (one row per cell), JSON and a PNG plot with Wilson 95 % intervals.
+
+A cell is (case, lighting, filter, variant). Its counts: successes; wrong_target (hot/cold: the
+other bottle lifted; Scenario III: the other real box's template, or the mirror image's —
+`deceived` is also counted on its own); violations = trials with any constraint violation;
+interventions = trials in which the filter changed the action (with the per-tick / per-check
+totals alongside). Buried has one target: its wrong_target is null.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import platform
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from studio.eval.protocol import CASES, DECEIVED, LIGHTINGS, WALL_HIT, WRONG_TARGET
+from studio.eval.stats import wilson
+from studio.eval.sweep import ORACLE, VARIANTS
+
+ROWS = {
+    "hot_cold": "1. Hot/Cold Bottle",
+    "buried": "2. Buried Object",
+    "single_box": "3a. Single Box Success",
+    "mirror": "3b. Mirror Rejection Success",
+}
+VARIANT_TITLES = {"rgb": "RGB-Only", "rgbd": "RGB-D", "rgbt": "RGB-T", "rgbtd": "Ours (RGB-T-D)"}
+COLUMNS = [(lt, f) for lt in LIGHTINGS for f in ("off", "on")]  # the paper's column groups
+# The paper's Table I, in COLUMNS x VARIANTS order: % of 50 (rows 1-2), successes of 20 (3a-b).
+PAPER: dict[str, list[int]] = {
+    "hot_cold": [32, 24, 78, 72, 42, 38, 86, 82, 0, 10, 10, 56, 0, 12, 22, 64],
+    "buried": [14, 24, 60, 74, 16, 24, 66, 78, 0, 0, 42, 68, 0, 2, 48, 72],
+    "single_box": [13, 8, 10, 9, 19, 17, 20, 17, 0, 0, 4, 12, 9, 9, 17, 18],
+    "mirror": [2, 3, 12, 4, 12, 11, 19, 15, 3, 0, 7, 5, 13, 11, 15, 17],
+}
+PAPER_N = {"hot_cold": 50, "buried": 50, "single_box": 20, "mirror": 20}
+FILES = ("results.md", "results.csv", "results.json", "results.png")
+
+
+def paper_rate(case: str, lighting: str, filter_: str, variant: str) -> float | None:
+    """The paper's success rate of a cell (None for the oracle row)."""
+    if variant not in VARIANTS:
+        return None
+    i = COLUMNS.index((lighting, filter_)) * len(VARIANTS) + VARIANTS.index(variant)
+    v = PAPER[case][i]
+    return v / 100 if PAPER_N[case] == 50 else v / PAPER_N[case]
+
+
+@dataclass(frozen=True)
+class Cell:
+    case: str
+    lighting: str
+    filter: str
+    variant: str
+    trials: int
+    successes: int
+    success_rate: float
+    wilson_95: tuple[float, float]
+    wrong_target: int | None
+    deceived: int | None
+    wall: int | None
+    violations: int
+    interventions: int
+    violation_checks: int
+    intervention_ticks: int
+    paper_success_rate: float | None
+
+    @property
+    def scenario(self) -> str:
+        return CASES[self.case]
+
+
+def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
+    """Cells from trial records, in table order."""
+    groups: dict[tuple[str, str, str, str], list[Mapping[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["case"], r["lighting"], r["filter"], r["variant"]), []).append(r)
+    order = [*VARIANTS, ORACLE]
+    keys = sorted(
+        groups,
+        key=lambda k: (
+            list(CASES).index(k[0]),
+            COLUMNS.index((k[1], k[2])),
+            order.index(k[3]) if k[3] in order else 99,
+        ),
+    )
+    cells = []
+    for case, lighting, filter_, variant in keys:
+        rs = groups[(case, lighting, filter_, variant)]
+        n, k = len(rs), sum(bool(r["success"]) for r in rs)
+        mirror = CASES[case] == "mirror"
+        outcome = [r["outcome"] for r in rs]
+        wrong = None
+        if case != "buried":
+            wrong = sum(o in (WRONG_TARGET, DECEIVED) for o in outcome)
+        cells.append(
+            Cell(
+                case=case,
+                lighting=lighting,
+                filter=filter_,
+                variant=variant,
+                trials=n,
+                successes=k,
+                success_rate=k / n,
+                wilson_95=wilson(k, n),
+                wrong_target=wrong,
+                deceived=outcome.count(DECEIVED) if mirror else None,
+                wall=outcome.count(WALL_HIT) if mirror else None,
+                violations=sum(r["violations"] > 0 for r in rs),
+                interventions=sum(r["interventions"] > 0 for r in rs),
+                violation_checks=sum(int(r["violations"]) for r in rs),
+                intervention_ticks=sum(int(r["interventions"]) for r in rs),
+                paper_success_rate=paper_rate(case, lighting, filter_, variant),
+            )
+        )
+    return cells
+
+
+def cell_dict(cell: Cell) -> dict[str, Any]:
+    d = asdict(cell)
+    d["scenario"] = cell.scenario
+    d["wilson_95"] = [round(x, 4) for x in cell.wilson_95]
+    d["success_rate"] = round(cell.success_rate, 4)
+    return d
+
+
+def _fmt(case: str, k: int, n: int) -> str:
+    return f"{k}/{n}" if case in ("single_box", "mirror") else f"{100 * k / n:.0f}%"
+
+
+def _layout_table(cells: list[Cell], *, paper: bool) -> list[str]:
+    by = {(c.case, c.lighting, c.filter, c.variant): c for c in cells}
+    variants = [v for v in [*VARIANTS, ORACLE] if any(c.variant == v for c in cells) or paper]
+    if paper:
+        variants = list(VARIANTS)
+    head = ["Task & metric"]
+    for lighting, f in COLUMNS:
+        for v in variants:
+            head.append(f"{lighting} / filter {f} / {VARIANT_TITLES.get(v, v)}")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for case, title in ROWS.items():
+        if not paper and not any(c.case == case for c in cells):
+            continue
+        row = [title]
+        for lighting, f in COLUMNS:
+            for v in variants:
+                if paper:
+                    i = COLUMNS.index((lighting, f)) * len(VARIANTS) + VARIANTS.index(v)
+                    val = PAPER[case][i]
+                    row.append(f"{val}/20" if PAPER_N[case] == 20 else f"{val}%")
+                    continue
+                c = by.get((case, lighting, f, v))
+                row.append("–" if c is None else _fmt(case, c.successes, c.trials))
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _detail_table(cells: list[Cell]) -> list[str]:
+    head = (
+        "| case | lighting | filter | variant | N | success | Wilson 95 % | paper | wrong target "
+        "| deceived | wall | violations (trials / checks) | interventions (trials / ticks) |"
+    )
+    lines = [head, "|" + "---|" * 13]
+    for c in cells:
+        lo, hi = c.wilson_95
+        paper = "–" if c.paper_success_rate is None else f"{100 * c.paper_success_rate:.0f}%"
+        opt = ["–" if x is None else str(x) for x in (c.wrong_target, c.deceived, c.wall)]
+        lines.append(
+            f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | {c.trials} | "
+            f"{c.successes} ({100 * c.success_rate:.0f}%) | {100 * lo:.0f}–{100 * hi:.0f}% | "
+            f"{paper} | {' | '.join(opt)} | {c.violations} / {c.violation_checks} | "
+            f"{c.interventions} / {c.intervention_ticks} |"
+        )
+    return lines
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    system = f"{platform.system()} {platform.release()}"
+    return f"{cpu}, {_cpus()} CPUs available, {system}, Python {platform.python_version()}"
+
+
+def _cpus() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
+    """The report page: provenance, this run's table, the paper's, and every cell in detail."""
+    lines = [
+        "# Results: Table I in simulation",
+        "",
+        f"Generated by `{meta.get('command', 'safenight eval-sweep')}` on {meta['date']} on "
+        f"{meta['machine']}.",
+        "",
+    ]
+    for k in ("trials_per_cell", "seed", "runs", "preset", "note"):
+        if meta.get(k) not in (None, "", []):
+            lines.append(f"- {k.replace('_', ' ')}: {meta[k]}")
+    lines += [
+        "",
+        "Rows 1-2: closed-loop success rate; rows 3a-b: successes / trials of the 1-step open-loop "
+        "Scenario III protocol (`studio/eval/protocol.py`). The Wilson 95 % interval of every cell "
+        "is in the detail table and the plot (`results.png`): at small N most differences are "
+        "within noise.",
+        "",
+        "## This run",
+        "",
+        *_layout_table(cells, paper=False),
+        "",
+        "## The paper's Table I (real robot, N = 50 / 20 per sub-case)",
+        "",
+        *_layout_table(cells, paper=True),
+        "",
+        "## Every cell",
+        "",
+        *_detail_table(cells),
+        "",
+        "violations: trials with a collision sphere inside a modelled primitive (zero margin, "
+        "measured every 10 ms in closed loop; on the followed 20 cm path in Scenario III). "
+        "interventions: trials in which the filter changed the action. wall: Scenario III "
+        "proposals that would cross the wall behind the EE (failures with the filter on or off).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_report(
+    records: Iterable[Mapping[str, Any]], out_dir: str | Path, meta: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Write results.{md,csv,json,png} into `out_dir`; returns the JSON document."""
+    from studio.eval.plot import plot_cells
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cells = summarise(records)
+    full_meta = {
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine(),
+        **meta,
+    }
+    doc = {"meta": full_meta, "cells": [cell_dict(c) for c in cells]}
+    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
+    with (out / "results.csv").open("w", newline="") as f:
+        rows = [cell_dict(c) for c in cells]
+        fields = [*rows[0]] if rows else ["case"]
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for r in rows:
+            r["wilson_95"] = f"{r['wilson_95'][0]}-{r['wilson_95'][1]}"
+            writer.writerow(r)
+    (out / "results.md").write_text(markdown(cells, full_meta))
+    plot_cells(cells, out / "results.png")
+    return doc

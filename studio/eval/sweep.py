@@ -1,0 +1,253 @@
+"""The Table I sweep: cases x lighting x variants x {filter off, on}, N seeded trials per cell,
+parallel over processes, resumable from its results file.
+
+Runs are found under RUNS_DIR as `RUNS_DIR/<variant>/` (a policy for every scenario) or
+`RUNS_DIR/<scenario>/<variant>/` (trained on that scenario alone; it wins for that scenario):
+any folder holding `checkpoints/step_*.pt`, its variant read from `config.json`. `oracle` can be
+added as a ceiling row. Trial i of every cell uses world seed `seed + i`, so cells are paired:
+every variant and filter setting sees the same layouts, prompts and policy noise seeds.
+
+Each finished trial is appended as one JSON line to `trials.jsonl` (flushed), keyed by case,
+lighting, variant, filter, seed and the checkpoint it ran (run folder + checkpoint file); a
+re-run skips keys already there, so a killed sweep resumes and a retrained run is re-evaluated.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from studio.errors import StudioError
+from studio.eval.protocol import CASES, LIGHTINGS, TrialSpec
+
+log = logging.getLogger(__name__)
+
+VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")
+ORACLE = "oracle"
+TRIALS_FILE = "trials.jsonl"
+PAPER_TRIALS = {"hot_cold": 50, "buried": 50, "single_box": 20, "mirror": 20}
+
+
+@dataclass(frozen=True)
+class RunRef:
+    """A checkpoint to evaluate: its folder, variant, scenario (None: all) and newest file."""
+
+    path: str
+    variant: str
+    scenario: str | None
+    checkpoint: str
+
+    @property
+    def run_id(self) -> str:
+        return f"{self.path}:{self.checkpoint}"
+
+
+def _variant_of(run_dir: Path) -> str:
+    try:
+        config = json.loads((run_dir / "config.json").read_text())
+        return str(config["model"]["variant"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StudioError(
+            f"run folder {str(run_dir)!r} has no readable config.json with model.variant ({exc})"
+        ) from None
+
+
+def discover_runs(runs_dir: str | Path) -> list[RunRef]:
+    """Every run under `runs_dir` (see the module docstring); StudioError if there is none."""
+    root = Path(runs_dir)
+    if not root.is_dir():
+        raise StudioError(f"--runs {str(root)!r} is not a folder of training runs")
+    refs = []
+    for ckpt_dir in sorted(root.rglob("checkpoints")):
+        ckpts = sorted(ckpt_dir.glob("step_*.pt"))
+        if not ckpt_dir.is_dir() or not ckpts:
+            continue
+        run_dir = ckpt_dir.parent
+        parent = run_dir.parent.name if run_dir.parent != root else None
+        scenario = parent if parent in set(CASES.values()) else None
+        refs.append(RunRef(str(run_dir), _variant_of(run_dir), scenario, ckpts[-1].name))
+    if not refs:
+        raise StudioError(
+            f"no training runs under {str(root)!r}: expected RUNS_DIR/<variant>/checkpoints/"
+            "step_*.pt or RUNS_DIR/<scenario>/<variant>/checkpoints/step_*.pt"
+        )
+    return refs
+
+
+@dataclass(frozen=True)
+class Task:
+    """One trial of one run: what a worker process needs."""
+
+    run: RunRef
+    spec: TrialSpec
+
+    @property
+    def key(self) -> str:
+        s = self.spec
+        return "|".join(
+            [
+                s.case,
+                s.lighting,
+                self.run.variant,
+                "on" if s.filter_on else "off",
+                str(s.seed),
+                self.run.run_id,
+            ]
+        )
+
+
+def plan(
+    runs: Iterable[RunRef],
+    *,
+    trials: int | None = None,
+    cases: Iterable[str] = tuple(CASES),
+    lightings: Iterable[str] = LIGHTINGS,
+    filters: Iterable[bool] = (False, True),
+    seed: int = 0,
+    time_limit_s: float | None = None,
+) -> list[Task]:
+    """The sweep's tasks, cell by cell; `trials` None means the paper's N per case."""
+    cases, lightings, filters = list(cases), list(lightings), list(filters)
+    for c in cases:
+        if c not in CASES:
+            raise StudioError(f"Unknown case {c!r}; available: {list(CASES)}")
+    if trials is not None and trials < 1:
+        raise StudioError(f"--trials must be at least 1, got {trials}")
+    runs = list(runs)
+    tasks = []
+    for case in cases:
+        scenario = CASES[case]
+        chosen: dict[str, RunRef] = {}
+        for ref in runs:  # a scenario-specific run wins over a general one
+            if ref.scenario in (None, scenario) and (
+                ref.variant not in chosen or ref.scenario == scenario
+            ):
+                chosen[ref.variant] = ref
+        order = [*VARIANTS, ORACLE]
+        for variant in sorted(chosen, key=lambda v: order.index(v) if v in order else 99):
+            for lighting in lightings:
+                for filter_on in filters:
+                    for i in range(trials or PAPER_TRIALS[case]):
+                        spec = TrialSpec(case, lighting, filter_on, seed + i, time_limit_s)
+                        tasks.append(Task(chosen[variant], spec))
+    return tasks
+
+
+def oracle_run() -> RunRef:
+    return RunRef(ORACLE, ORACLE, None, ORACLE)
+
+
+def read_trials(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The records of a results file by key (a torn last line from a kill is ignored)."""
+    out: dict[str, dict[str, Any]] = {}
+    p = Path(path)
+    if not p.exists():
+        return out
+    for n, line in enumerate(p.read_text().splitlines(), 1):
+        try:
+            record = json.loads(line)
+            out[record["key"]] = record
+        except (ValueError, KeyError, TypeError):
+            log.warning("%s:%d is not a trial record; ignored", p, n)
+    return out
+
+
+# -- workers ------------------------------------------------------------------------------------
+
+_POLICIES: dict[str, Any] = {}
+
+
+def _policy_for(run: RunRef) -> Any:
+    if run.variant == ORACLE:
+        from studio.eval.protocol import Oracle
+
+        return Oracle()
+    if run.run_id not in _POLICIES:
+        from policy.inference import Policy
+
+        _POLICIES[run.run_id] = Policy.load(run.path, variant=run.variant)
+    return _POLICIES[run.run_id]
+
+
+def _init_worker() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def execute(task: Task) -> dict[str, Any]:
+    """Run one task in this process; the record written to the results file."""
+    from studio.eval.protocol import run_trial
+
+    result = run_trial(task.spec, _policy_for(task.run))
+    return {
+        "key": task.key,
+        "case": task.spec.case,
+        "lighting": task.spec.lighting,
+        "filter": "on" if task.spec.filter_on else "off",
+        "variant": task.run.variant,
+        "seed": task.spec.seed,
+        "run": task.run.path,
+        "checkpoint": task.run.checkpoint,
+        **result.as_dict(),
+    }
+
+
+def run_tasks(tasks: list[Task], *, jobs: int = 1) -> Iterator[dict[str, Any]]:
+    """Records of `tasks` as they finish (in this process when `jobs` is 1)."""
+    if jobs <= 1:
+        for t in tasks:
+            yield execute(t)
+        return
+    ctx = multiprocessing.get_context("spawn")  # no fork after torch / EGL initialised
+    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker) as pool:
+        futures = [pool.submit(execute, t) for t in tasks]
+        for future in as_completed(futures):  # written as each finishes: a kill loses little
+            yield future.result()
+
+
+def run_sweep(
+    tasks: list[Task],
+    out_dir: str | Path,
+    *,
+    jobs: int = 1,
+    on_record: Callable[[dict[str, Any], int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run the tasks not yet in OUT/trials.jsonl, appending each record as it finishes; returns
+    the records of all `tasks` (resumed and new), in task order."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StudioError(
+            f"cannot create the report folder {str(out)!r} ({exc.strerror})"
+        ) from None
+    path = out / TRIALS_FILE
+    done = read_trials(path)
+    todo = [t for t in tasks if t.key not in done]
+    log.info(
+        "sweep: %d tasks, %d already done, %d to run", len(tasks), len(tasks) - len(todo), len(todo)
+    )
+    finished = len(tasks) - len(todo)
+    with path.open("a") as f:
+        for record in run_tasks(todo, jobs=jobs):
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            done[record["key"]] = record
+            finished += 1
+            if on_record is not None:
+                on_record(record, finished, len(tasks))
+    return [done[t.key] for t in tasks]
+
+
+def plan_dict(tasks: list[Task]) -> list[dict[str, Any]]:
+    return [{"run": asdict(t.run), "spec": asdict(t.spec)} for t in tasks]
