@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "studio.commands.dataset",
     "studio.commands.collect",
     "studio.commands.train",
+    "studio.commands.eval",
 )
 
 
