@@ -27,10 +27,7 @@ class OraclePolicy:
         self.k = 0
 
     def act(self, observation: Mapping[str, Any]) -> np.ndarray:
-        site = self.world.data.site(self.world.slave.tcp_site)
-        T_now = np.eye(4)
-        T_now[:3, :3] = site.xmat.reshape(3, 3)
-        T_now[:3, 3] = site.xpos
+        T_now = self.world.T_base_slave_tcp()
         self.k += 1
         T_next, _ = self.expert.trajectory.sample(self.k / POLICY_HZ)
         grip = self._gripper(self.k / POLICY_HZ)

@@ -35,6 +35,7 @@ from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.episode import episode_meta
 from studio.teleop.rates import POLICY_EVERY, STEP_NS, camera_due
+from studio.teleop.sink import offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
 VIOLATION_TOLERANCE_M = 1e-3
@@ -134,26 +135,11 @@ class Rollout:
     def close(self) -> None:
         self.rig.close()
 
-    def _gripper_width(self) -> float:
-        w = self.world
-        return (
-            float(sum(w.data.joint(j).qpos[0] for j in w.slave.finger_joints))
-            if w.has_fingers
-            else 0.0
-        )
-
     def _render(self) -> Frames:
         frames = self.rig.render(self.world.data, self._frame_index)
         self._frame_index += 1
         if self.recorder is not None:
-            self.recorder.add_camera_frames(
-                self.t_ns,
-                rgb=frames.rgb,
-                thermal=frames.thermal_rgb,
-                depth=frames.depth_rgb,
-                temperature_c=frames.thermal_c,
-                depth_m=frames.depth_m,
-            )
+            offer_frames(self.recorder, self.t_ns, frames)
         return frames
 
     def step(self) -> RolloutStep:
@@ -166,7 +152,7 @@ class Rollout:
             "thermal": frames.thermal_rgb,
             "depth": frames.depth_rgb,
             "prompt": w.scenario.prompt,
-            "state": np.append(q, self._gripper_width()),
+            "state": np.append(q, w.gripper_width()),
         }
         action = np.asarray(self.policy.act(obs), dtype=float)
         if self.first_action is None:
@@ -204,14 +190,7 @@ class Rollout:
             w.step(1)
             self.step_index += 1
             if rec is not None:
-                d = w.data
-                rec.add_slave_state(
-                    self.t_ns,
-                    w.slave_q(),
-                    w.slave_qd(),
-                    d.actuator_force[w._slave_act],
-                    self._gripper_width(),
-                )
+                offer_slave_state(rec, self.t_ns, w)
                 if self.record_camera_hz and i < POLICY_EVERY and camera_due(self.step_index):
                     self._render()
             if self.step_index % CHECK_EVERY_STEPS == 0:

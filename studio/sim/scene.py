@@ -235,6 +235,34 @@ class World:
         if gripper_closed is not None and self._grip_act is not None:
             self.data.ctrl[self._grip_act[1]] = 0.0 if gripper_closed else FINGER_OPEN_M
 
+    def T_world_site(self, name: str) -> np.ndarray:
+        """Pose (4x4) of a site, e.g. `self.slave.tcp_site`, in the world (= slave base) frame."""
+        site = self.data.site(name)
+        T = np.eye(4)
+        T[:3, :3] = site.xmat.reshape(3, 3)
+        T[:3, 3] = site.xpos
+        return T
+
+    def T_world_body(self, name: str) -> np.ndarray:
+        body = self.data.body(name)
+        T = np.eye(4)
+        T[:3, :3] = body.xmat.reshape(3, 3)
+        T[:3, 3] = body.xpos
+        return T
+
+    def T_base_slave_tcp(self) -> np.ndarray:
+        return self.T_world_site(self.slave.tcp_site)
+
+    def slave_tau(self) -> np.ndarray:
+        """Joint torques the impedance law applied in the last step [N m]."""
+        return self.data.actuator_force[self._slave_act].copy()
+
+    def gripper_width(self) -> float:
+        """Opening of the slave's fingers [m] (0 for tools without fingers)."""
+        if not self.has_fingers:
+            return 0.0
+        return float(sum(self.data.joint(j).qpos[0] for j in self.slave.finger_joints))
+
     def slave_q(self) -> np.ndarray:
         return self.data.qpos[self._slave_qadr].copy()
 

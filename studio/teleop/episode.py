@@ -38,10 +38,7 @@ def episode_meta(world: World, *, operator: str) -> EpisodeMeta:
     objects = {}
     for obj in world.scenario.objects():
         if obj.center_body:
-            b = world.data.body(obj.center_body)
-            T = np.eye(4)
-            T[:3, :3] = b.xmat.reshape(3, 3)
-            T[:3, 3] = b.xpos
+            T = world.T_world_body(obj.center_body)
             objects[obj.name] = {"T_world_object": T.tolist(), "temperature_c": obj.temperature_c}
     s = world.scenario
     return EpisodeMeta(

@@ -25,7 +25,7 @@ from studio.teleop.actions import ee_delta_action
 from studio.teleop.bridge import MasterSlaveBridge
 from studio.teleop.master import MasterFollower
 from studio.teleop.rates import MASTER_EVERY, POLICY_EVERY, STEP_NS, camera_due
-from studio.teleop.sink import TeleopSink
+from studio.teleop.sink import TeleopSink, offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
 
@@ -53,11 +53,7 @@ class TeleopSession:
         return self.step_index * STEP_NS
 
     def T_base_slave_tcp(self) -> np.ndarray:
-        site = self.world.data.site(self.world.slave.tcp_site)
-        T = np.eye(4)
-        T[:3, :3] = site.xmat.reshape(3, 3)
-        T[:3, 3] = site.xpos
-        return T
+        return self.world.T_base_slave_tcp()
 
     def set_target(self, T_base_tcp: np.ndarray, gripper_closed: bool | None = None) -> None:
         self.master.set_target(T_base_tcp, gripper_closed)
@@ -84,21 +80,11 @@ class TeleopSession:
         world.step(1)
         self.step_index += 1
         self.counts["state"] += 1
-        if sink is not None:
-            d = world.data
-            sink.add_slave_state(
-                self.t_ns,
-                world.slave_q(),
-                world.slave_qd(),
-                d.actuator_force[world._slave_act],
-                self.gripper_width(),
-            )
-        # state after the step carries the next tick's time: the 1 kHz grid t = (i + 1) ms
+        if sink is not None:  # measured after the step: on the 1 kHz grid at t = (i + 1) ms
+            offer_slave_state(sink, self.t_ns, world)
 
     def gripper_width(self) -> float:
-        if not self.world.has_fingers:
-            return 0.0
-        return float(sum(self.world.data.joint(j).qpos[0] for j in self.world.slave.finger_joints))
+        return self.world.gripper_width()
 
     def _label_action(self, t_ns: int) -> None:
         pose = self.T_base_slave_tcp()
@@ -116,14 +102,7 @@ class TeleopSession:
         self.last_frames = frames
         self.counts["frames"] += 1
         if self.sink is not None:
-            self.sink.add_camera_frames(
-                t_ns,
-                rgb=frames.rgb,
-                thermal=frames.thermal_rgb,
-                depth=frames.depth_rgb,
-                temperature_c=frames.thermal_c,
-                depth_m=frames.depth_m,
-            )
+            offer_frames(self.sink, t_ns, frames)
             self.sink.add_transforms(t_ns, {"slave_ee": self.T_base_slave_tcp()})
 
     def run(self, seconds: float, *, paced: bool = False) -> None:

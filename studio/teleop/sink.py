@@ -11,6 +11,9 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
+from studio.sim.scene import World
+from studio.sim.sensors import Frames
+
 
 class TeleopSink(Protocol):
     def add_master_joints(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool: ...
@@ -42,3 +45,22 @@ class TeleopSink(Protocol):
     ) -> bool: ...
 
     def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool: ...
+
+
+def offer_slave_state(sink: TeleopSink, t_ns: int, world: World) -> None:
+    """The slave's measured joint state after a physics step (1 kHz)."""
+    sink.add_slave_state(
+        t_ns, world.slave_q(), world.slave_qd(), world.slave_tau(), world.gripper_width()
+    )
+
+
+def offer_frames(sink: TeleopSink, t_ns: int, frames: Frames) -> None:
+    """One camera tick: the three pseudo-colour views and the raw arrays."""
+    sink.add_camera_frames(
+        t_ns,
+        rgb=frames.rgb,
+        thermal=frames.thermal_rgb,
+        depth=frames.depth_rgb,
+        temperature_c=frames.thermal_c,
+        depth_m=frames.depth_m,
+    )

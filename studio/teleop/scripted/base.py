@@ -23,7 +23,7 @@ class ScriptedOperator(ABC):
     def __init__(self, world: World, *, seed: int = 0):
         self.world = world
         self.rng = np.random.default_rng([seed, 0x0BE7])
-        start = _tcp_pose(world)
+        start = world.T_base_slave_tcp()
         pause = float(self.rng.uniform(0.2, 0.5))  # reaction time
         self.trajectory = TargetTrajectory(
             start, self.plan(start), rng=self.rng, start_pause_s=pause
@@ -48,14 +48,6 @@ class ScriptedOperator(ABC):
             if paced:
                 pass
         return self.world.success()
-
-
-def _tcp_pose(world: World) -> np.ndarray:
-    site = world.data.site(world.slave.tcp_site)
-    T = np.eye(4)
-    T[:3, :3] = site.xmat.reshape(3, 3)
-    T[:3, 3] = site.xpos
-    return T
 
 
 def jitter(rng: np.random.Generator, scale_m: float) -> np.ndarray:
