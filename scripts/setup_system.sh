@@ -15,3 +15,15 @@ if [ ${#need[@]} -gt 0 ]; then
     exit 1
   fi
 fi
+# Chromium for the studio's real-browser tests (Playwright from pip drives /usr/bin/chromium;
+# `playwright install` is never used). The package index is refreshed once, only when needed.
+if [ ! -x /usr/bin/chromium ]; then
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    echo "installing chromium (browser tests)"
+    apt-get update -qq >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+  else
+    echo "missing /usr/bin/chromium for the browser tests (apt-get install chromium)" >&2
+    exit 1
+  fi
+fi

@@ -1,7 +1,8 @@
 """Mirror a MuJoCo world into viser's 3D scene: one frame per body, its geoms as meshes.
 
 Geoms are uploaded once (mesh geoms from the model's own vertex buffers, primitives through
-trimesh); afterwards only body poses are streamed.
+trimesh); afterwards only body poses are streamed. Everything hangs under one root frame, so a
+view can be offset (two replays side by side), hidden, or removed as a whole.
 """
 
 from __future__ import annotations
@@ -50,9 +51,14 @@ class SceneView:
         *,
         root: str = "/world",
         groups_shown: Iterable[int] = SHOWN_GROUPS,
+        offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        visible: bool = True,
     ):
         self.server, self.model, self.root = server, model, root
         shown = set(groups_shown)
+        self._root = server.scene.add_frame(
+            root, show_axes=False, position=offset_m, visible=visible
+        )
         self._frames: dict[int, viser.FrameHandle] = {}
         for gid in range(model.ngeom):
             if model.geom_group[gid] not in shown or model.geom_rgba[gid][3] == 0:
@@ -74,16 +80,22 @@ class SceneView:
                 wxyz=model.geom_quat[gid],
             )
 
+    @property
+    def visible(self) -> bool:
+        return bool(self._root.visible)
+
+    @visible.setter
+    def visible(self, value: bool) -> None:
+        self._root.visible = value
+
     def update(self, data: mujoco.MjData) -> None:
+        """Body poses of `data` (a snapshot, or data only this thread writes)."""
         with self.server.atomic():
             for bid, frame in self._frames.items():
                 frame.position = data.xpos[bid]
                 frame.wxyz = data.xquat[bid]
 
     def remove(self) -> None:
-        self.server.scene.remove_by_name(self.root) if hasattr(
-            self.server.scene, "remove_by_name"
-        ) else None
-        for frame in self._frames.values():
-            frame.remove()
+        """Remove the root and everything under it (viser removes children with the parent)."""
         self._frames.clear()
+        self._root.remove()

@@ -1,165 +1,177 @@
-"""The studio page served by viser on 127.0.0.1:8080.
+"""The studio page served by viser (127.0.0.1:8080 by default): one page, four tabs.
 
-What is here now (the foundation): the simulated bench in 3D (slave, master, scenario objects),
-live RGB / thermal / depth panes rendered off the physics thread, a status line, and a scenario
-picker (scenario, variant, lighting, reset with a new seed). Teleoperation, recording, the
-dataset, training and replay tabs arrive with their issues.
-
-Threads: the physics thread owns `World.data` and steps at 1 kHz paced to the wall clock; the
-sensor thread renders from snapshots; viser callbacks only set `_requested`.
+Threads (../shared/ARCHITECTURE.md, "Threads"): the physics thread owns `World.data` and steps
+1 kHz paced to the wall clock (`physics.py`); the sensor thread renders from snapshots and
+streams the panes (`streaming.py`); viser's callbacks only change requested state; the main
+thread (`serve_forever`) shows notifications and the status bar, and on exit (Ctrl-C, SIGTERM)
+finalises an open recording, stops training children and rollouts, and closes the server.
+Tabs: `teleop_tab.py`, `dataset_tab.py`, `train_tab.py`, `replay_tab.py`.
 """
 
 from __future__ import annotations
 
 import logging
-import threading
 import time
-from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
-import numpy as np
 import viser
 
-from studio.app.scene_view import SceneView
-from studio.sim.scenarios import REGISTRY
-from studio.sim.scene import LIGHTINGS, World, WorldConfig
-from studio.sim.sensors import SensorRig
+from recorder import Recorder, RecorderConfig
+from studio.app.control import Control, notify, set_value
+from studio.app.dataset_tab import DatasetTab
+from studio.app.live_scene import LiveScene
+from studio.app.paths import DataDir
+from studio.app.physics import PhysicsThread
+from studio.app.recording import LiveRecording
+from studio.app.replay_tab import ReplayTab
+from studio.app.state import StudioState
+from studio.app.streaming import PANE_HZ, SensorThread
+from studio.app.teleop_tab import TeleopTab
+from studio.app.train_tab import TrainTab
+from studio.sim.scene import WorldConfig
 
 log = logging.getLogger(__name__)
-PANE_HZ = 15.0
-
-
-@dataclass
-class _Shared:
-    world: World
-    generation: int = 0
-    rtf: float = 0.0
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+VIEWS = ("live", "episode", "replay")
 
 
 class StudioServer:
     def __init__(
-        self, *, host: str = "127.0.0.1", port: int = 8080, config: WorldConfig | None = None
+        self,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        config: WorldConfig | None = None,
+        data_dir: str | Path = "data",
+        pane_hz: float = PANE_HZ,
     ):
+        if host not in LOCAL_HOSTS:
+            log.warning("serving on %s: the page has no authentication", host)
+        self.data = DataDir.at(data_dir)
         self.server = viser.ViserServer(
             host=host, port=port, label="Safe-Night Studio", verbose=False
         )
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._requested: WorldConfig | None = None
-        self._shared = _Shared(World(config or WorldConfig("hot_cold")))
-        self._view = SceneView(self.server, self._shared.world.model)
-        self._build_gui()
-
-    def _build_gui(self) -> None:
-        gui = self.server.gui
-        cfg = self._shared.world.config
-        self._status = gui.add_markdown("starting...")
-        with gui.add_folder("Scenario"):
-            self._scenario = gui.add_dropdown(
-                "Scenario", sorted(REGISTRY), initial_value=cfg.scenario
-            )
-            self._variant = gui.add_dropdown("Variant", REGISTRY[cfg.scenario].variants)
-            self._lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value=cfg.lighting)
-            self._seed = gui.add_number("Seed", initial_value=cfg.seed, step=1)
-            reset = gui.add_button("Reset with a new seed")
-        with gui.add_folder("Cameras"):
-            empty = np.zeros((224, 224, 3), np.uint8)  # until the first frame
-            self._panes = {
-                k: gui.add_image(empty, label=k, format="jpeg", jpeg_quality=85)
-                for k in ("RGB", "Thermal (Iron)", "Depth (Turbo, 0-5 m)")
-            }
-
-        @self._scenario.on_update
-        def _(_: object) -> None:
-            self._variant.options = REGISTRY[self._scenario.value].variants
-            self._request(seed=int(self._seed.value))
-
-        @self._variant.on_update
-        def _(_: object) -> None:
-            self._request(seed=int(self._seed.value))
-
-        @self._lighting.on_update
-        def _(_: object) -> None:
-            self._request(seed=int(self._seed.value))
-
-        @reset.on_click
-        def _(_: object) -> None:
-            self._seed.value = int(self._seed.value) + 1  # type: ignore[misc]
-            self._request(seed=int(self._seed.value))
-
-    def _request(self, *, seed: int) -> None:
-        variant = (
-            self._variant.value
-            if self._variant.value in REGISTRY[self._scenario.value].variants
-            else None
+        self.server.initial_camera.position = (1.5, -2.1, 1.0)
+        self.server.initial_camera.look_at = (0.25, -0.7, 0.25)
+        self.state = StudioState()
+        self.control = Control(self.server)
+        cfg = config or WorldConfig("hot_cold")
+        self.recording = LiveRecording(
+            Recorder.create(self.data.episodes, config=RecorderConfig()), self._saved
         )
-        with self._lock:
-            self._requested = WorldConfig(
-                self._scenario.value, seed=seed, variant=variant, lighting=self._lighting.value
-            )
+        self.physics = PhysicsThread(self.state, cfg, self.recording)
+        gui = self.server.gui
+        self.status = gui.add_markdown("starting...")
+        self.control_md = gui.add_markdown("")
+        self.take = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
+        self.view = gui.add_dropdown("3D view", VIEWS, initial_value="live")
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Teleop", viser.Icon.HAND_FINGER):
+            self.teleop = TeleopTab(self.server, self.state, self.control, cfg)
+        with tabs.add_tab("Dataset", viser.Icon.DATABASE):
+            self.dataset = DatasetTab(self.server, self.state, self.control, self.data)
+        with tabs.add_tab("Train", viser.Icon.BRAIN):
+            self.train = TrainTab(self.server, self.state, self.control, self.data)
+        with tabs.add_tab("Replay", viser.Icon.PLAYER_PLAY):
+            self.replay = ReplayTab(self.server, self.state, self.control, self.data)
+        self.live = LiveScene(self.server)
+        self.sensors = SensorThread(
+            self.state, self.physics, self.recording, [self.live, self.teleop], pane_hz=pane_hz
+        )
+        self.dataset.on_view = lambda: self._set_view("episode")
+        self.replay.on_view = lambda: self._set_view("replay")
+        self.train.on_finished = self.replay.refresh_runs
+        self._wire()
 
-    # --- threads --------------------------------------------------------------------------------
-    def _physics_loop(self) -> None:
-        t_wall0, t_sim0 = time.perf_counter(), 0.0
-        while not self._stop.is_set():
-            with self._lock:
-                req, self._requested = self._requested, None
-            if req is not None:
-                world = World(req)
-                self._view.remove()
-                self._view = SceneView(self.server, world.model)
-                with self._lock:
-                    self._shared = _Shared(world, self._shared.generation + 1)
-                t_wall0, t_sim0 = time.perf_counter(), 0.0
-            world = self._shared.world
-            with self._lock:  # snapshots are copied between steps, never mid-step
-                world.step(10)
-            sim = world.data.time - t_sim0
-            ahead = sim - (time.perf_counter() - t_wall0)
-            if ahead > 0:
-                time.sleep(ahead)
-            self._shared.rtf = sim / max(time.perf_counter() - t_wall0, 1e-9)
+    def _wire(self) -> None:
+        @self.server.on_client_connect
+        def _(client: viser.ClientHandle) -> None:
+            self.control.connected(client.client_id)
+            client.gui.add_markdown(f"You are client **{client.client_id}**", order=-1)
 
-    def _sensor_loop(self) -> None:
-        rig: SensorRig | None = None
-        generation = -1
-        frame = 0
-        while not self._stop.is_set():
-            t0 = time.perf_counter()
-            shared = self._shared
-            if rig is None or shared.generation != generation:
-                if rig is not None:
-                    rig.close()
-                rig, generation = SensorRig(shared.world), shared.generation
-            with self._lock:
-                snap = shared.world.snapshot()
-            f = rig.render(snap, frame)
-            frame += 1
-            for pane, img in zip(
-                self._panes.values(), (f.rgb, f.thermal_rgb, f.depth_rgb), strict=True
-            ):
-                pane.image = img
-            self._view.update(snap)
-            w = shared.world
-            self._status.content = (
-                f"**{w.scenario.name}** / {w.scenario.variant} - *{w.scenario.prompt}*  \n"
-                f"sim t = {snap.time:6.2f} s, real-time factor {shared.rtf:4.2f}"
-            )
-            time.sleep(max(0.0, 1.0 / PANE_HZ - (time.perf_counter() - t0)))
-        if rig is not None:
-            rig.close()
+        @self.server.on_client_disconnect
+        def _(client: viser.ClientHandle) -> None:
+            if self.control.disconnected(client.client_id) and self.recording.sink is not None:
+                log.info("the controlling client left mid-recording: saving the episode")
+                self.state.request_record("stop")
+
+        @self.take.on_click
+        def _(e: Any) -> None:
+            if e.client_id is not None:
+                self.control.take(e.client_id)
+
+        @self.view.on_update
+        def _(e: Any) -> None:
+            self._apply_view(self.view.value)
+
+        self.control.on_change(
+            lambda holder: setattr(self.control_md, "content", f"Control: client **{holder}**")
+        )
+
+    def _set_view(self, mode: str) -> None:
+        set_value(self.view, mode)  # server-side: fires _apply_view
+
+    def _apply_view(self, mode: str) -> None:
+        self.live.visible = mode == "live"
+        self.teleop.gizmo.visible = mode == "live"
+        self.dataset.set_visible(mode == "episode")
+        self.replay.set_visible(mode == "replay")
+
+    def _saved(self, what: str, message: str) -> None:
+        """(saver thread) an episode was saved, discarded, or failed to save."""
+        color = "red" if what == "error" else "green"
+        self.state.notify(f"Episode {what}", message, color=color)
+        self.state.dataset_changed.set()
+
+    def _status_line(self) -> str:
+        s = self.state.get_status()
+        rec = (
+            f'<span class="sn-rec">REC {s.episode_s:5.1f} s</span>'
+            if s.recording == "recording"
+            else s.recording
+        )
+        return (
+            f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}*  \n"
+            f"sim t {s.sim_time_s:7.2f} s · RTF {s.rtf:4.2f} · master {s.master_hz:4.0f} Hz · "
+            f"slave {s.slave_hz:5.0f} Hz · panes {s.pane_fps:4.1f} fps · recording: {rec}"
+        )
+
+    # ---- lifetime ----------------------------------------------------------------------------
+    def start(self) -> None:
+        self.physics.start()
+        self.sensors.start()
+
+    def poll(self) -> None:
+        """(main thread) notifications, status bar, dataset refresh, job progress."""
+        while not self.state.notices.empty():
+            n = self.state.notices.get_nowait()
+            notify(self.server, n.title, n.body, client_id=n.client_id, color=n.color)
+        self.status.content = self._status_line()
+        if self.state.dataset_changed.is_set():
+            self.state.dataset_changed.clear()
+            self.dataset.request_refresh()
+        self.train.poll()
+        self.replay.poll()
 
     def serve_forever(self) -> None:
-        threads = [
-            threading.Thread(target=self._physics_loop, name="physics", daemon=True),
-            threading.Thread(target=self._sensor_loop, name="sensors", daemon=True),
-        ]
-        for t in threads:
-            t.start()
+        self.start()
         try:
-            while all(t.is_alive() for t in threads):
-                time.sleep(0.2)
+            while self.physics.is_alive() and self.sensors.is_alive():
+                self.poll()
+                time.sleep(0.25)
+            log.error("a studio thread stopped; shutting down")
         finally:
-            self._stop.set()
-            for t in threads:
-                t.join(timeout=2)
-            self.server.stop()
+            self.close()
+
+    def close(self) -> None:
+        """Finalise an open recording, stop training and rollouts, stop serving. Idempotent."""
+        self.state.stop.set()
+        self.train.close()
+        self.replay.close()
+        self.dataset.close()
+        for t in (self.physics, self.sensors):
+            if t.is_alive():
+                t.join(timeout=10)
+        self.recording.close()
+        self.server.stop()

@@ -1,18 +1,30 @@
-"""`safenight studio`: serve the browser studio (viser) on 127.0.0.1:8080."""
+"""`safenight studio`: serve the browser studio (viser) on 127.0.0.1:8080.
+
+Ctrl-C or SIGTERM finalises an open recording, stops a training child and rollouts, and exits.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import signal
 from typing import Any
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser("studio", help="serve the browser studio")
-    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
     p.add_argument("--port", type=int, default=8080)
     p.add_argument("--scenario", default="hot_cold")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--data", default="data", help="data directory (episodes, replays, runs)")
     p.set_defaults(func=run)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,9 +33,27 @@ def run(args: argparse.Namespace) -> int:
     from studio.sim.scene import WorldConfig
 
     scenario_class(args.scenario)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.host not in LOCAL_HOSTS:
+        print(
+            f"WARNING: serving on {args.host}: the studio has no authentication; anyone who can "
+            "reach this address can drive the robot and read and delete recordings",
+            flush=True,
+        )
+    signal.signal(signal.SIGTERM, _interrupt)
     app = StudioServer(
-        host=args.host, port=args.port, config=WorldConfig(args.scenario, seed=args.seed)
+        host=args.host,
+        port=args.port,
+        config=WorldConfig(args.scenario, seed=args.seed),
+        data_dir=args.data,
     )
-    print(f"Safe-Night Studio on http://{args.host}:{args.port} (Ctrl+C to stop)", flush=True)
-    app.serve_forever()
+    print(
+        f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "
+        "Ctrl+C to stop)",
+        flush=True,
+    )
+    try:
+        app.serve_forever()
+    except KeyboardInterrupt:
+        print("stopping: saving any open recording", flush=True)
     return 0

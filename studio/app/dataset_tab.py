@@ -1,0 +1,296 @@
+"""The Dataset tab: the catalog's episodes, a scrubber that replays one from its MCAP file, and
+labelling (success / failure, note, trim), delete to trash/, and export to LeRobot.
+
+Callbacks queue jobs on the tab's workers (catalog edits and review on one, export on another);
+the workers use `recorder.Dataset` / `EpisodeReader` / `export_lerobot` as the CLI does.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from recorder import Dataset
+from recorder.catalog import EpisodeRow
+from recorder.export.lerobot import ExportConfig, export_lerobot
+from studio.app.control import Control, from_client, set_value
+from studio.app.episode_view import EpisodeView
+from studio.app.jobs import Worker
+from studio.app.paths import DataDir, clean_text
+from studio.app.state import StudioState
+from studio.errors import StudioError
+
+log = logging.getLogger(__name__)
+NONE = "(none)"
+PLAY_HZ = 10.0
+
+
+class ExportCancelledError(Exception):
+    pass
+
+
+def table(rows: list[EpisodeRow]) -> str:
+    if not rows:
+        return "*No episodes yet: record one in the Teleop tab.*"
+    lines = ["| episode | scenario | prompt | s | label | operator |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r.episode_id[-6:]} | {r.scenario} | {r.prompt[:28]} | {r.duration_s:.1f} | "
+            f"{r.label} | {r.operator[:12]} |"
+        )
+    return "\n".join(lines)
+
+
+class DatasetTab:
+    def __init__(
+        self, server: viser.ViserServer, state: StudioState, control: Control, data: DataDir
+    ):
+        self.server, self.state, self.control, self.data = server, state, control, data
+        self.on_view: Callable[[], None] = lambda: None
+        self.worker = Worker("dataset-review", state)
+        self.exporter = Worker("dataset-export", state)
+        self._datasets = {
+            "episodes": Dataset.open(data.episodes),
+            "replays": Dataset.open(data.replays),
+        }
+        self._rows: list[EpisodeRow] = []
+        self._review: EpisodeView | None = None
+        self._visible = False
+        self._cancel_export = threading.Event()
+        gui = server.gui
+        self.folder = gui.add_dropdown("Folder", tuple(self._datasets), initial_value="episodes")
+        self.refresh_btn = gui.add_button("Refresh", icon=viser.Icon.REFRESH)
+        self.list_md = gui.add_markdown("")
+        self.pick = gui.add_dropdown("Episode", (NONE,))
+        self.details = gui.add_markdown("")
+        with gui.add_folder("Review"):
+            self.time = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.05, initial_value=0.0)
+            self.play = gui.add_checkbox("Play", initial_value=False)
+            empty = np.zeros((224, 224, 3), np.uint8)
+            self.panes = {
+                v: gui.add_image(empty, label=v, format="jpeg", jpeg_quality=80)
+                for v in ("rgb", "thermal", "depth")
+            }
+        with gui.add_folder("Label"):
+            self.success = gui.add_button("Success", color="green", icon=viser.Icon.CHECK)
+            self.failure = gui.add_button("Failure", color="red", icon=viser.Icon.X)
+            self.note = gui.add_text("Note", initial_value="")
+            self.save_note = gui.add_button("Save note")
+            self.prompt = gui.add_text("Prompt", initial_value="")
+            self.save_prompt = gui.add_button("Save prompt")
+            self.trim_start = gui.add_number("Trim start [s]", initial_value=0.0, min=0.0, step=0.1)
+            self.trim_end = gui.add_number("Trim end [s]", initial_value=0.0, min=0.0, step=0.1)
+            self.apply_trim = gui.add_button("Apply trim")
+            self.delete = gui.add_button("Delete (to trash/)", color="gray", icon=viser.Icon.TRASH)
+        with gui.add_folder("Export to LeRobot"):
+            self.export_name = gui.add_text("Export name", initial_value="lerobot")
+            self.export_all = gui.add_checkbox(
+                "All episodes (not only success)", initial_value=False
+            )
+            self.export_btn = gui.add_button("Export", icon=viser.Icon.FILE_EXPORT)
+            self.export_cancel = gui.add_button("Cancel export", disabled=True)
+            self.export_bar = gui.add_progress_bar(0.0)
+            self.export_md = gui.add_markdown("")
+        self._wire()
+        self.request_refresh()
+        self._player = threading.Thread(target=self._play_loop, name="dataset-play", daemon=True)
+        self._player.start()
+
+    @property
+    def dataset(self) -> Dataset:
+        return self._datasets[self.folder.value]
+
+    # ---- callbacks ---------------------------------------------------------------------------
+    def _wire(self) -> None:
+        ok = self.control.allowed
+        self.folder.on_update(lambda e: self.request_refresh())
+        self.refresh_btn.on_click(lambda e: self.request_refresh())
+        self.pick.on_update(from_client(lambda e: self._load()))
+        self.time.on_update(from_client(lambda e: self._seek(self.time.value)))
+
+        def edit(title: str, fn: Callable[[str], object]) -> Callable[[Any], None]:
+            def cb(e: Any) -> None:
+                if ok(e) and self.pick.value != NONE:
+                    ref = self.pick.value
+                    self.worker.submit(
+                        title, lambda: self._edited(fn(ref), title), client_id=e.client_id
+                    )
+
+            return cb
+
+        self.success.on_click(edit("Label", lambda r: self.dataset.label(r, success=True)))
+        self.failure.on_click(edit("Label", lambda r: self.dataset.label(r, success=False)))
+        self.save_note.on_click(edit("Note", self._write_note))
+        self.apply_trim.on_click(edit("Trim", self._write_trim))
+        self.delete.on_click(edit("Delete", self.dataset_delete))
+
+        @self.save_prompt.on_click
+        def _(e: Any) -> None:
+            self.state.notify(
+                "Not yet",
+                "Editing the prompt needs the recorder to keep a prompt in the label sidecar; "
+                "the catalog cannot store it yet",
+                client_id=e.client_id,
+                color="yellow",
+            )
+
+        @self.export_btn.on_click
+        def _(e: Any) -> None:
+            if not ok(e):
+                return
+            try:
+                out = self.data.child(self.data.exports, self.export_name.value)
+            except StudioError as exc:
+                self.state.notify("Export not started", str(exc), client_id=e.client_id)
+                return
+            self._cancel_export.clear()
+            self.export_btn.disabled, self.export_cancel.disabled = True, False
+            self.exporter.submit("Export", lambda: self._export(out), client_id=e.client_id)
+
+        @self.export_cancel.on_click
+        def _(e: Any) -> None:
+            if ok(e):
+                self._cancel_export.set()
+
+    # ---- worker jobs -------------------------------------------------------------------------
+    def dataset_delete(self, ref: str) -> Path:
+        moved = self.dataset.delete(ref)
+        self.worker.submit("Review", self._unload)
+        return moved
+
+    def _write_note(self, ref: str) -> EpisodeRow:
+        row = self.dataset.catalog.get(ref)
+        return self.dataset.catalog.set_label(ref, row.label, note=clean_text(self.note.value))
+
+    def _write_trim(self, ref: str) -> EpisodeRow:
+        s, e = float(self.trim_start.value), float(self.trim_end.value)
+        return self.dataset.trim(ref, s if s > 0 else None, e if e > 0 else None)
+
+    def _edited(self, result: object, title: str) -> None:
+        self.state.notify(
+            title, f"{result}"[:200] if isinstance(result, Path) else "saved", color="green"
+        )
+        self.refresh()
+
+    def request_refresh(self) -> None:
+        self.worker.submit("Refresh", self.refresh)
+
+    def refresh(self) -> None:
+        """(worker) Re-read the catalog (indexes files it has not seen) and redraw the list."""
+        rows, attention = self.dataset.episodes()
+        self._rows = rows
+        self.list_md.content = table(rows) + (
+            f"\n\n{len(attention)} file(s) need `safenight dataset check --repair`"
+            if attention
+            else ""
+        )
+        ids = tuple(r.episode_id for r in rows) or (NONE,)
+        current = self.pick.value
+        self.pick.options = ids
+        if current in ids:
+            set_value(self.pick, current)
+        self._details()
+
+    def _details(self) -> None:
+        row = next((r for r in self._rows if r.episode_id == self.pick.value), None)
+        if row is None:
+            self.details.content = ""
+            return
+        trim = f"{row.trim_start_s or 0:.1f} - {row.trim_end_s or row.duration_s:.1f} s"
+        rates = {k.rsplit("/", 1)[-1]: v for k, v in row.messages.items() if "joint" in k}
+        self.details.content = (
+            f"**{row.episode_id}** · {row.scenario}/{row.variant} · {row.lighting} · "
+            f"*{row.prompt}*  \nlabel **{row.label}** · trim {trim} · note: {row.note or '-'}  \n"
+            f"messages: {rates}"
+        )
+
+    def _load(self) -> None:
+        ref = self.pick.value
+        if ref == NONE:
+            return
+        self._details()
+        row = next(r for r in self._rows if r.episode_id == ref)
+        set_value(self.note, row.note)
+        set_value(self.prompt, row.prompt)
+        set_value(self.trim_start, row.trim_start_s or 0.0)
+        set_value(self.trim_end, row.trim_end_s or 0.0)
+        path = self.dataset.path(row)
+        self.worker.latest("review", "Review", lambda: self._open(path))
+        self.on_view()
+
+    def _open(self, path: Path) -> None:
+        self._unload()
+        self._review = EpisodeView(self.server, path, visible=self._visible)
+        self.time.max = max(round(self._review.duration_s, 2), 0.05)
+        set_value(self.time, 0.0)
+        self._show(0.0)
+
+    def _unload(self) -> None:
+        if self._review is not None:
+            self._review.close()
+            self._review = None
+
+    def _seek(self, t_s: float) -> None:
+        self.worker.latest("seek", "Seek", lambda: self._show(t_s))
+
+    def _show(self, t_s: float) -> None:
+        if self._review is None:
+            return
+        images = self._review.at(t_s)
+        with self.server.atomic():
+            for view, img in images.items():
+                self.panes[view].image = img
+
+    def _play_loop(self) -> None:
+        while not self.state.stop.wait(1.0 / PLAY_HZ):
+            if self.play.value and self._review is not None:
+                t = float(self.time.value) + 1.0 / PLAY_HZ
+                if t > self._review.duration_s:
+                    t = 0.0
+                set_value(self.time, round(t, 2))  # server-side: no event, so seek here
+                self._seek(t)
+
+    def _export(self, out: Path) -> None:
+        labels = ("success", "failure", "unlabelled") if self.export_all.value else ("success",)
+
+        def progress(row: EpisodeRow, done: int, total: int) -> None:
+            set_value(self.export_bar, 100.0 * done / total)
+            self.export_md.content = f"{done}/{total} episodes ({row.episode_id})"
+            if self._cancel_export.is_set():
+                raise ExportCancelledError(
+                    f"cancelled after {done}/{total} episodes; partial folder {out}"
+                )
+
+        t0 = time.monotonic()
+        try:
+            set_value(self.export_bar, 0.0)
+            s = export_lerobot(self.dataset, out, ExportConfig(labels=labels), progress)
+            self.export_md.content = f"wrote {s.episodes} episodes, {s.frames} frames to `{out}`"
+            self.state.notify(
+                "Export finished", f"{out} in {time.monotonic() - t0:.1f} s", color="green"
+            )
+        except ExportCancelledError as exc:
+            self.export_md.content = str(exc)
+            self.state.notify("Export cancelled", str(exc), color="yellow")
+        finally:
+            self.export_btn.disabled, self.export_cancel.disabled = False, True
+
+    def set_visible(self, visible: bool) -> None:
+        self._visible = visible
+        if self._review is not None:
+            self._review.view.visible = visible
+
+    def close(self) -> None:
+        self._cancel_export.set()
+        self.exporter.close()
+        self.worker.close()
+        self._unload()
+        for ds in self._datasets.values():
+            ds.close()

@@ -1,0 +1,55 @@
+"""The live 3D scene: the bench's bodies, the camera frustums and the modelled constraints.
+
+Rebuilt on the sensor thread when the world changes; body poses stream from snapshots.
+"""
+
+from __future__ import annotations
+
+import viser
+
+from policy.safety.workcells import workcell
+from studio.app.overlays import ConstraintSurfaces, add_frustums
+from studio.app.scene_view import SceneView
+from studio.app.streaming import LiveFrame
+from studio.sim.scene import World
+from studio.sim.sensors import CameraModel
+
+ROOT = "/world"
+
+
+def scenario_primitives(world: World) -> tuple:  # type: ignore[type-arg]
+    s = world.scenario
+    return workcell(
+        s.name, distractor_present="distractor" in s.variant, mirror_present=s.variant == "mirror"
+    ).primitives
+
+
+class LiveScene:
+    def __init__(self, server: viser.ViserServer) -> None:
+        self.server = server
+        self.view: SceneView | None = None
+        self.constraints: ConstraintSurfaces | None = None
+        self._visible = True
+
+    @property
+    def visible(self) -> bool:
+        return self._visible
+
+    @visible.setter
+    def visible(self, value: bool) -> None:
+        self._visible = value
+        if self.view is not None:
+            self.view.visible = value
+
+    def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
+        if self.view is not None:
+            self.view.remove()
+        self.view = SceneView(self.server, world.model, root=ROOT, visible=self._visible)
+        add_frustums(self.server, f"{ROOT}/cameras", cameras)
+        self.constraints = ConstraintSurfaces(
+            self.server, f"{ROOT}/constraints", scenario_primitives(world)
+        )
+
+    def show(self, live: LiveFrame) -> None:
+        if self.view is not None and self._visible:
+            self.view.update(live.snapshot)

@@ -1,0 +1,171 @@
+"""The physics thread: owns the `World` and its `TeleopSession`, steps 1 kHz paced to the wall.
+
+Between steps it applies what the page requested (a new world, a master target, joints, the
+gripper, Record / Stop / Discard). It holds `state.lock` while stepping, so the sensor thread's
+snapshots (taken under the same lock) always fall between two steps. It never renders, encodes
+or writes files.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from studio.app.recording import LiveRecording
+from studio.app.state import Requests, StudioState
+from studio.errors import StudioError
+from studio.sim.scene import World, WorldConfig
+from studio.sim.sensors import CameraModel
+from studio.teleop.errors import TeleopError
+from studio.teleop.rates import POLICY_EVERY
+from studio.teleop.session import TeleopSession
+
+log = logging.getLogger(__name__)
+STEPS_PER_SLICE = 5  # physics steps per lock hold [ms of simulated time]
+MAX_LAG_S = 0.25  # behind the wall clock by more than this: drop the lag, do not sprint
+
+
+class PhysicsThread(threading.Thread):
+    def __init__(self, state: StudioState, config: WorldConfig, recording: LiveRecording):
+        super().__init__(name="physics", daemon=True)
+        self.state = state
+        self.recording = recording
+        self.world = World(config)
+        self.session = TeleopSession(self.world)
+        self.generation = 0
+        self.cameras: Mapping[str, CameraModel] | None = None  # set by the sensor thread
+        self._record_pending: str | None = None
+        self._operator = "browser"
+        self._rates = (time.perf_counter(), 0, 0)
+
+    # ---- requests ----------------------------------------------------------------------------
+    def _apply(self, req: Requests) -> None:
+        if req.world is not None:
+            self.recording.end(keep=True)
+            try:
+                world = World(req.world)
+            except StudioError as exc:
+                self.state.notify("Scenario not changed", str(exc))
+            else:
+                self.world, self.session = world, TeleopSession(world)
+                self.generation += 1
+                self.cameras = None
+                self.state.master_target_version += 1
+        s = self.session
+        try:
+            if req.joints_rad is not None:
+                s.master.set_joints(req.joints_rad)
+                self.state.master_target_version += 1
+            if req.T_base_target is not None:
+                s.set_target(req.T_base_target, None)
+        except TeleopError as exc:
+            self.state.notify("Target refused", str(exc))
+            self.state.master_target_version += 1  # puts the gizmo back on the held target
+        if req.gripper_closed is not None:
+            s.master.gripper_closed = req.gripper_closed
+        if req.record is not None:
+            self._record_pending, self._operator = req.record, req.operator
+
+    def _record(self) -> None:
+        what = self._record_pending
+        if what is None:
+            return
+        rec = self.recording
+        if what in ("stop", "discard"):
+            self._record_pending = None
+            if rec.sink is None:
+                return
+            rec.end(keep=what == "stop")
+            self.session.sink = None
+            return
+        if rec.busy and rec.sink is None:
+            return  # the previous episode is still being saved: start right after
+        if rec.sink is not None:
+            self._record_pending = None
+            return
+        if self.cameras is None or self.session.step_index % POLICY_EVERY != 0:
+            return  # begin on a policy tick, once the cameras are calibrated
+        self._record_pending = None
+        try:
+            self.session.sink = rec.begin(
+                self.world, self.cameras, self.session.t_ns, operator=self._operator
+            )
+        except Exception as exc:  # a recorder that cannot open a file must not kill physics
+            log.exception("cannot start recording")
+            self.state.notify("Recording not started", str(exc))
+
+    # ---- loop --------------------------------------------------------------------------------
+    def run(self) -> None:
+        t_wall0, i0 = time.perf_counter(), self.session.step_index
+        while not self.state.stop.is_set():
+            with self.state.lock:
+                req = self.state.take_requests()
+                generation = self.generation
+                self._apply(req)
+                if self.generation != generation:
+                    t_wall0, i0 = time.perf_counter(), 0
+                self._record()
+                if self.recording.sink is None and self.session.sink is not None:
+                    self.session.sink = None  # ended elsewhere (disconnect, scenario change)
+                for _ in range(STEPS_PER_SLICE):
+                    self.session.step()
+                    if self.session.sink is not None and self.session.step_index % 10 == 0:
+                        self._record()
+            sim = (self.session.step_index - i0) * 1e-3
+            ahead = sim - (time.perf_counter() - t_wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+            elif ahead < -MAX_LAG_S:
+                t_wall0, i0 = time.perf_counter(), self.session.step_index
+            self._publish()
+        self.recording.end(keep=True, wait=True)
+
+    def _publish(self) -> None:
+        t, masters, commands = self._rates
+        now = time.perf_counter()
+        if now - t < 0.5:
+            return
+        c = self.session.counts
+        master_hz = (c["master"] - masters) / (now - t)
+        slave_hz = (c["command"] - commands) / (now - t)
+        self._rates = (now, c["master"], c["command"])
+        if master_hz < 0 or slave_hz < 0:  # a new session restarted the counts
+            return
+        sink = self.recording.sink
+        ep_s = (self.session.t_ns - sink.t0_ns) / 1e9 if sink is not None else 0.0
+        rec_state = (
+            "recording"
+            if sink is not None
+            else "waiting"
+            if self._record_pending == "start"
+            else "saving"
+            if self.recording.busy
+            else "idle"
+        )
+        w = self.world
+        self.state.update_status(
+            sim_time_s=self.session.t_ns / 1e9,
+            rtf=slave_hz / 1000.0,
+            master_hz=master_hz,
+            slave_hz=slave_hz,
+            recording=rec_state,
+            episode_s=ep_s,
+            scenario=w.scenario.name,
+            variant=w.scenario.variant,
+            prompt=w.scenario.prompt,
+            lighting=w.config.lighting,
+            gripper_closed=self.session.master.gripper_closed,
+            generation=self.generation,
+        )
+
+    def T_world_master_base(self) -> np.ndarray:
+        """(lock held) the master's base in the world frame."""
+        body = self.world.data.body(self.world.master.base_body)
+        T = np.eye(4)
+        T[:3, :3] = body.xmat.reshape(3, 3)
+        T[:3, 3] = body.xpos
+        return T

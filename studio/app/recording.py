@@ -1,0 +1,146 @@
+"""The Record / Stop / Discard lifecycle of the live studio, through the teleop recorder calls.
+
+The physics thread streams joints and actions (the `TeleopSession` sink); camera frames and
+the slave EE transform come from the sensor thread (the recorder's finding: JPEG and copies of
+frames stay off the control loop). Both threads write to the same `recorder.Recorder`; `lock`
+orders their calls against begin / save / discard, which run on the physics thread (begin) and
+on a saver thread (save, discard), so the control loop never waits for the disk.
+
+Episode time: the session's clock keeps running across episodes, so the sink subtracts the
+session time at which recording began (`t0_ns`, on a 100 ms policy tick, so the 500 Hz, 1 kHz
+and 10 Hz grids start at 0) and drops what fell before it.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from recorder import Recorder, RecorderError
+from studio.sim.scene import World
+from studio.sim.sensors import CameraModel
+from studio.teleop.episode import episode_meta
+
+log = logging.getLogger(__name__)
+
+
+class OffsetSink:
+    """A `TeleopSink` forwarding to `recorder` with times shifted to the episode start."""
+
+    def __init__(self, recorder: Recorder, t0_ns: int) -> None:
+        self.recorder, self.t0_ns = recorder, t0_ns
+
+    def _t(self, t_ns: int) -> int:
+        return t_ns - self.t0_ns
+
+    def add_master_joints(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool:
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_master_joints(t, q, gripper)
+
+    def add_slave_command(self, t_ns: int, q: npt.ArrayLike, gripper: float) -> bool:
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_slave_command(t, q, gripper)
+
+    def add_slave_state(
+        self, t_ns: int, q: npt.ArrayLike, dq: npt.ArrayLike, tau: npt.ArrayLike, width: float
+    ) -> bool:
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_slave_state(t, q, dq, tau, width)
+
+    def add_camera_frames(self, t_ns: int, **views: Any) -> bool:
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_camera_frames(t, **views)
+
+    def add_transforms(self, t_ns: int, T_parent_frames: Mapping[str, np.ndarray], **kw: Any):
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_transforms(t, T_parent_frames, **kw)
+
+    def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool:
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_action(t, action)
+
+
+class LiveRecording:
+    """One recorder for the studio's episodes folder; at most one episode open at a time."""
+
+    def __init__(self, recorder: Recorder, on_saved: Callable[[str, str], None]) -> None:
+        self.recorder = recorder
+        self.lock = threading.Lock()
+        self.sink: OffsetSink | None = None  # set while an episode is open
+        self._on_saved = on_saved  # (what happened, message) -> notify the page
+        self._saver: threading.Thread | None = None
+
+    @property
+    def busy(self) -> bool:
+        """An episode is open or still being saved."""
+        return self.sink is not None or (self._saver is not None and self._saver.is_alive())
+
+    def begin(
+        self, world: World, cameras: Mapping[str, CameraModel], t0_ns: int, *, operator: str
+    ) -> OffsetSink:
+        """(physics thread) open an episode at session time t0_ns; returns the session sink."""
+        with self.lock:
+            self.recorder.begin_episode(episode_meta(world, operator=operator))
+            sink = OffsetSink(self.recorder, t0_ns)
+            for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
+                cam = cameras[view]
+                self.recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
+            self.recorder.add_transforms(
+                0,
+                {
+                    "rgbd_camera": cameras["rgb"].T_world_camera,
+                    "thermal_camera": cameras["thermal"].T_world_camera,
+                },
+            )
+            self.sink = sink
+        return sink
+
+    def add_frames(self, t_session_ns: int, T_world_ee: np.ndarray, **views: Any) -> None:
+        """(sensor thread) one camera tick of the open episode, if any."""
+        with self.lock:
+            sink = self.sink
+            if sink is None:
+                return
+            sink.add_camera_frames(t_session_ns, **views)
+            sink.add_transforms(t_session_ns, {"slave_ee": T_world_ee})
+
+    def end(self, *, keep: bool, wait: bool = False) -> None:
+        """Close the open episode (saved, or discarded to trash/) on a saver thread."""
+        with self.lock:
+            if self.sink is None:
+                return
+            self.sink = None  # from here on neither thread adds to this episode
+        self._saver = threading.Thread(
+            target=self._finish, args=(keep,), name="episode-saver", daemon=False
+        )
+        self._saver.start()
+        if wait:
+            self._saver.join()
+
+    def _finish(self, keep: bool) -> None:
+        with self.lock:
+            try:
+                if keep:
+                    s = self.recorder.save_episode()
+                    msg = f"{s.episode_id}: {s.duration_s:.1f} s, {s.messages}"
+                    log.info("saved %s", msg)
+                    self._on_saved("saved", f"{s.episode_id} ({s.duration_s:.1f} s)")
+                else:
+                    path = self.recorder.discard_episode()
+                    self._on_saved("discarded", f"moved to {path}")
+            except RecorderError as exc:
+                log.error("%s", exc)
+                self._on_saved("error", str(exc))
+
+    def close(self) -> None:
+        """Save an open episode and finalize the recorder (server exit). Idempotent."""
+        self.end(keep=True, wait=True)
+        if self._saver is not None:
+            self._saver.join()
+        with self.lock:
+            self.recorder.finalize()

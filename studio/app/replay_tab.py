@@ -1,0 +1,232 @@
+"""The Replay tab: one or two checkpoints, closed-loop, side by side, each through the CBF-QP
+safety filter when its box is ticked (`studio.eval.rollout.Rollout`, the lead's module).
+
+Both rollouts advance one 100 ms policy tick in turn, so their clocks stay together. Overlays
+per side (`replay_view.py`): proposed vs executed EE motion (orange / green arrows), collision
+spheres coloured by h, the binding constraints lit up; under the scrubber, an intervention
+timeline (||dq_safe - dq_nominal|| per tick). Rollouts are recorded to DATA/replays with the
+`/safety/filter` topic (the Dataset tab's "replays" folder, and Foxglove).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from recorder import Recorder, RecorderConfig
+from studio.app.control import Control, from_client, set_value
+from studio.app.jobs import Worker
+from studio.app.paths import DataDir
+from studio.app.replay_view import ReplaySide
+from studio.app.state import StudioState
+from studio.app.training import finished_runs
+from studio.sim.scenarios import REGISTRY
+from studio.sim.scene import LIGHTINGS, WorldConfig
+
+log = logging.getLogger(__name__)
+NONE = "(none)"
+OFFSETS_M = {"A": (0.0, -0.9, 0.0), "B": (0.0, 0.9, 0.0)}
+
+
+class ReplayTab:
+    def __init__(
+        self, server: viser.ViserServer, state: StudioState, control: Control, data: DataDir
+    ):
+        self.server, self.state, self.control, self.data = server, state, control, data
+        self.on_view: Callable[[], None] = lambda: None
+        self.worker = Worker("replay", state)
+        self.sides: dict[str, ReplaySide] = {}
+        self._visible = False
+        self._cancel = threading.Event()
+        self._progress = (0, 1)
+        gui = server.gui
+        self.ckpt: dict[str, Any] = {}
+        self.filter_on: dict[str, Any] = {}
+        for side in ("A", "B"):
+            with gui.add_folder(f"Rollout {side}"):
+                self.ckpt[side] = gui.add_dropdown("Checkpoint", (NONE,))
+                self.filter_on[side] = gui.add_checkbox("Safety filter", initial_value=side == "A")
+        with gui.add_folder("Conditions"):
+            self.scenario = gui.add_dropdown("Scenario", sorted(REGISTRY), initial_value="mirror")
+            self.variant = gui.add_dropdown("Variant", REGISTRY["mirror"].variants)
+            self.seed = gui.add_number("Seed", initial_value=0, step=1)
+            self.lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value="normal")
+        self.run_btn = gui.add_button("Run side by side", icon=viser.Icon.PLAYER_PLAY)
+        self.stop_btn = gui.add_button("Stop", disabled=True, icon=viser.Icon.PLAYER_STOP)
+        self.bar = gui.add_progress_bar(0.0)
+        self.info = gui.add_markdown("*Train a policy in the Train tab, then pick it here.*")
+        self.time = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.1, initial_value=0.0)
+        self.timeline = gui.add_uplot(
+            (np.zeros(1), np.zeros(1), np.zeros(1)),
+            (
+                {"label": "t [s]"},
+                {"label": "A intervention [rad]", "stroke": "#d9480f", "width": 2},
+                {"label": "B intervention [rad]", "stroke": "#1c7ed6", "width": 2},
+            ),
+            title="Filter interventions",
+            scales={"x": {"time": False}},
+            aspect=2.0,
+        )
+        empty = np.zeros((224, 448, 3), np.uint8)
+        self.panes = {
+            s: gui.add_image(empty, label=f"{s}: RGB | thermal", format="jpeg") for s in "AB"
+        }
+        self._wire()
+        self.refresh_runs()
+
+    def _wire(self) -> None:
+        @self.scenario.on_update
+        def _(e: Any) -> None:
+            self.variant.options = REGISTRY[self.scenario.value].variants
+
+        @self.run_btn.on_click
+        def _(e: Any) -> None:
+            if not self.control.allowed(e):
+                return
+            runs = {s: self.ckpt[s].value for s in "AB" if self.ckpt[s].value != NONE}
+            if "A" not in runs:
+                self.state.notify(
+                    "Replay", "pick a checkpoint for rollout A", client_id=e.client_id
+                )
+                return
+            cls = REGISTRY[self.scenario.value]
+            variant = self.variant.value if self.variant.value in cls.variants else None
+            cfg = WorldConfig(
+                cls.name, seed=int(self.seed.value), variant=variant, lighting=self.lighting.value
+            )
+            filters = {s: bool(self.filter_on[s].value) for s in runs}
+            self._cancel.clear()
+            self.run_btn.disabled, self.stop_btn.disabled = True, False
+            self.worker.submit(
+                "Replay", lambda: self._run(cfg, runs, filters), client_id=e.client_id
+            )
+            self.on_view()
+
+        @self.stop_btn.on_click
+        def _(e: Any) -> None:
+            if self.control.allowed(e):
+                self._cancel.set()
+
+        @self.time.on_update
+        @from_client
+        def _(e: Any) -> None:
+            self.worker.latest("seek", "Seek", lambda: self._show_at(self.time.value))
+
+    def refresh_runs(self) -> None:
+        names = tuple(p.name for p in finished_runs(self.data.runs))
+        for side in "AB":
+            current = self.ckpt[side].value
+            self.ckpt[side].options = (NONE, *names)
+            if current in names:
+                set_value(self.ckpt[side], current)
+            elif side == "A" and names:
+                set_value(self.ckpt[side], names[0])
+
+    # ---- worker ------------------------------------------------------------------------------
+    def _run(self, cfg: WorldConfig, runs: dict[str, str], filters: dict[str, bool]) -> None:
+        from policy.inference import Policy  # torch: deferred to the first replay
+        from studio.eval.rollout import Rollout
+
+        for side in self.sides.values():
+            side.remove()
+        self.sides.clear()
+        rollouts: dict[str, Any] = {}
+        recorders: dict[str, Recorder] = {}
+        try:
+            for s, name in runs.items():
+                run_dir = self.data.child(self.data.runs, name)
+                policy = Policy.load(run_dir)
+                recorders[s] = Recorder.create(self.data.replays, config=RecorderConfig())
+                rollouts[s] = Rollout(
+                    cfg,
+                    policy,
+                    filter_on=filters[s],
+                    recorder=recorders[s],
+                    operator=f"policy:{name}",
+                    checkpoint=str(Path("runs") / name),
+                )
+                self.sides[s] = ReplaySide(
+                    self.server,
+                    s,
+                    rollouts[s].world,
+                    rollouts[s].guard,
+                    offset_m=OFFSETS_M[s],
+                    visible=self._visible,
+                )
+            limit = max(r.time_limit_s for r in rollouts.values())
+            while not self._cancel.is_set() and not all(r.done for r in rollouts.values()):
+                for s, r in rollouts.items():
+                    if r.done:
+                        continue
+                    r.rig.make_current()  # two rigs on this thread: bind this one's context
+                    step = r.step()
+                    tick = self.sides[s].record(
+                        step.t_ns / 1e9, step.q, step.result, filters[s], step.frames
+                    )
+                    self.sides[s].show(tick)
+                    self._pane(s, tick)
+                self._progress = (max(r.step_index for r in rollouts.values()), int(limit * 1000))
+                self._plot()
+            outcomes = {}
+            for s, r in rollouts.items():
+                summary = recorders[s].save_episode()
+                outcomes[s] = r.outcome(summary.episode_id)
+            self.info.content = "  \n".join(
+                f"**{s}** ({runs[s]}, filter {'on' if filters[s] else 'off'}): "
+                f"{'success' if o.success else 'no success'}, {o.steps} ticks, "
+                f"{o.interventions} interventions, {o.violations} violations, "
+                f"h_min {o.h_min_m * 100:.1f} cm, {o.episode_id}"
+                for s, o in outcomes.items()
+            ) + ("  \n*stopped early*" if self._cancel.is_set() else "")
+            self.time.max = max(0.1, round(max(o.duration_s for o in outcomes.values()), 1))
+            set_value(self.time, self.time.max)
+            self.state.dataset_changed.set()
+            self.state.notify("Replay finished", "recorded to the replays folder", color="green")
+        finally:
+            for r in rollouts.values():
+                r.close()
+            for rec in recorders.values():
+                rec.finalize()
+            self.run_btn.disabled, self.stop_btn.disabled = False, True
+
+    def _pane(self, side: str, tick: Any) -> None:
+        if tick.rgb is not None and tick.thermal is not None:
+            self.panes[side].image = np.concatenate([tick.rgb, tick.thermal], axis=1)
+
+    def _plot(self) -> None:
+        series = {s: side.ticks for s, side in self.sides.items()}
+        longest = max(series.values(), key=len)
+        t = np.array([k.t_s for k in longest], float)
+
+        def values(s: str) -> np.ndarray:
+            v = np.array([k.intervention_rad for k in series.get(s, [])], float)
+            return np.pad(v, (0, len(t) - len(v)), constant_values=np.nan)
+
+        if len(t):
+            self.timeline.data = (t, values("A"), values("B"))
+
+    def _show_at(self, t_s: float) -> None:
+        for s, side in self.sides.items():
+            tick = side.tick_at(t_s)
+            if tick is not None:
+                side.show(tick)
+                self._pane(s, tick)
+
+    def poll(self) -> None:
+        done, total = self._progress
+        set_value(self.bar, min(100.0, 100.0 * done / max(total, 1)))
+
+    def set_visible(self, visible: bool) -> None:
+        self._visible = visible
+        for side in self.sides.values():
+            side.set_visible(visible)
+
+    def close(self) -> None:
+        self._cancel.set()
+        self.worker.close(timeout_s=30)

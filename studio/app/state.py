@@ -1,0 +1,111 @@
+"""What the studio's threads share: requests from the page, and status for the page.
+
+One lock guards everything here (`StudioState.lock`); the physics thread also holds it while it
+steps, so a snapshot taken under it is always between two physics steps. Viser callbacks only
+call the `request_*` methods; the physics thread `take_requests()` between steps. Getters
+return copies.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from studio.sim.scene import WorldConfig
+
+
+@dataclass(frozen=True)
+class Notice:
+    """A message for one client (client_id) or for every client (None)."""
+
+    title: str
+    body: str
+    client_id: int | None = None
+    color: str = "red"
+
+
+@dataclass
+class Requests:
+    """Changes asked for by the controlling client since the physics thread last looked."""
+
+    world: WorldConfig | None = None
+    T_base_target: np.ndarray | None = None  # master TCP target, master base frame (4, 4) [m]
+    joints_rad: np.ndarray | None = None  # (7,) master joints set directly
+    gripper_closed: bool | None = None
+    record: str | None = None  # "start", "stop" or "discard"
+    operator: str = "browser"
+
+
+@dataclass(frozen=True)
+class Status:
+    """What the status bar shows. Rates are per wall-clock second [Hz]."""
+
+    sim_time_s: float = 0.0
+    rtf: float = 0.0
+    master_hz: float = 0.0
+    slave_hz: float = 0.0
+    pane_fps: float = 0.0
+    recording: str = "idle"  # idle, waiting, recording, saving
+    episode_s: float = 0.0
+    scenario: str = ""
+    variant: str = ""
+    prompt: str = ""
+    lighting: str = "normal"
+    gripper_closed: bool = False
+    generation: int = 0
+
+
+@dataclass
+class StudioState:
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    requests: Requests = field(default_factory=Requests)
+    status: Status = field(default_factory=Status)
+    notices: queue.Queue[Notice] = field(default_factory=queue.Queue)
+    stop: threading.Event = field(default_factory=threading.Event)
+    dataset_changed: threading.Event = field(default_factory=threading.Event)
+    # what the physics thread publishes for the sensor thread (under lock)
+    master_target_version: int = 0
+
+    # ---- requests (viser callbacks) ----------------------------------------------------------
+    def request_world(self, config: WorldConfig) -> None:
+        with self.lock:
+            self.requests.world = config
+
+    def request_target(self, T_base_target: np.ndarray) -> None:
+        with self.lock:
+            self.requests.T_base_target = np.array(T_base_target, dtype=float)
+
+    def request_joints(self, q_rad: np.ndarray) -> None:
+        with self.lock:
+            self.requests.joints_rad = np.array(q_rad, dtype=float)
+
+    def request_gripper(self, closed: bool) -> None:
+        with self.lock:
+            self.requests.gripper_closed = bool(closed)
+
+    def request_record(self, what: str, *, operator: str = "browser") -> None:
+        if what not in ("start", "stop", "discard"):
+            raise ValueError(f"record request {what!r}; accepted: start, stop, discard")
+        with self.lock:
+            self.requests.record = what
+            self.requests.operator = operator
+
+    def take_requests(self) -> Requests:
+        """(physics thread, lock held by the caller) the pending requests, cleared."""
+        taken, self.requests = self.requests, Requests(operator=self.requests.operator)
+        return taken
+
+    # ---- status (physics / sensor threads) ---------------------------------------------------
+    def update_status(self, **changes: object) -> None:
+        with self.lock:
+            self.status = replace(self.status, **changes)  # type: ignore[arg-type]
+
+    def get_status(self) -> Status:
+        with self.lock:
+            return self.status
+
+    def notify(self, title: str, body: str, *, client_id: int | None = None, color: str = "red"):
+        self.notices.put(Notice(title, body, client_id, color))

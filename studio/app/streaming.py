@@ -1,0 +1,118 @@
+"""The sensor thread: renders the three views from snapshots and streams them to the page.
+
+At pane rate it copies the state between two physics steps (`state.lock`), renders RGB /
+thermal / depth with its own `SensorRig` (its GL context is bound to this thread), hands the
+frames to an open recording, and updates the live 3D scene and the panes (viser JPEG-encodes
+on this thread, never on the physics thread).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from studio.app.physics import PhysicsThread
+from studio.app.recording import LiveRecording
+from studio.app.state import StudioState
+from studio.sim.scene import World
+from studio.sim.sensors import CameraModel, Frames, SensorRig
+
+log = logging.getLogger(__name__)
+PANE_HZ = 15.0
+
+
+@dataclass(frozen=True)
+class LiveFrame:
+    """One tick of the live view: the snapshot, its frames, the master target in the world."""
+
+    snapshot: mujoco.MjData
+    frames: Frames
+    T_world_target: np.ndarray | None  # set when the target moved other than by the gizmo
+    fps: float
+
+
+class LiveConsumer(Protocol):
+    def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None: ...
+
+    def show(self, live: LiveFrame) -> None: ...
+
+
+class SensorThread(threading.Thread):
+    def __init__(
+        self,
+        state: StudioState,
+        physics: PhysicsThread,
+        recording: LiveRecording,
+        consumers: list[LiveConsumer],
+        *,
+        pane_hz: float = PANE_HZ,
+    ):
+        super().__init__(name="sensors", daemon=True)
+        self.state, self.physics, self.recording = state, physics, recording
+        self.consumers = consumers
+        self.period_s = 1.0 / pane_hz
+        self.frames_rendered = 0
+
+    def run(self) -> None:
+        rig: SensorRig | None = None
+        generation, target_version, k = -1, -1, 0
+        t_fps, n_fps, fps = time.perf_counter(), 0, 0.0
+        while not self.state.stop.is_set():
+            t0 = time.perf_counter()
+            ph = self.physics
+            with self.state.lock:
+                world, gen = ph.world, ph.generation
+            if gen != generation:
+                if rig is not None:
+                    rig.close()
+                rig = SensorRig(world)
+                cameras = rig.cameras()
+                with self.state.lock:
+                    if ph.generation == gen:
+                        ph.cameras = cameras
+                for c in self.consumers:
+                    c.rebuild(world, cameras)
+                generation, target_version = gen, -1
+            assert rig is not None
+            T_target = None
+            with self.state.lock:
+                if ph.generation != generation:
+                    continue
+                snap = world.snapshot()
+                t_session_ns = ph.session.t_ns
+                T_world_ee = ph.session.T_base_slave_tcp()
+                if self.state.master_target_version != target_version:
+                    target_version = self.state.master_target_version
+                    T_target = ph.T_world_master_base() @ ph.session.master.T_base_target
+            frames = rig.render(snap, k)
+            k += 1
+            self.recording.add_frames(
+                t_session_ns,
+                T_world_ee,
+                rgb=frames.rgb,
+                thermal=frames.thermal_rgb,
+                depth=frames.depth_rgb,
+                temperature_c=frames.thermal_c,
+                depth_m=frames.depth_m,
+            )
+            n_fps += 1
+            if time.perf_counter() - t_fps >= 1.0:
+                fps = n_fps / (time.perf_counter() - t_fps)
+                t_fps, n_fps = time.perf_counter(), 0
+                self.state.update_status(pane_fps=fps)
+            live = LiveFrame(snap, frames, T_target, fps)
+            for c in self.consumers:
+                try:
+                    c.show(live)
+                except Exception:  # a page element that fails must not stop the cameras
+                    log.exception("live view update failed")
+            self.frames_rendered += 1
+            time.sleep(max(0.0, self.period_s - (time.perf_counter() - t0)))
+        if rig is not None:
+            rig.close()

@@ -1,0 +1,213 @@
+"""The Teleop tab: scenario pickers, the master's EE gizmo and joint sliders, the gripper,
+Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with legends.
+
+Callbacks only change requested state (`StudioState.request_*`); the physics thread applies it.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import viser
+import viser.transforms as vtf
+
+from studio.app.assets import legend_html
+from studio.app.control import Control, set_value
+from studio.app.paths import clean_text
+from studio.app.state import StudioState
+from studio.app.streaming import LiveFrame
+from studio.errors import StudioError
+from studio.sim.scenarios import REGISTRY
+from studio.sim.scene import LIGHTINGS, MASTER_BASE_M, World, WorldConfig
+from studio.sim.sensors import DEPTH_CLIP_M, CameraModel
+
+DRAWN = "(drawn by seed)"
+LEGEND_EVERY_S = 0.5
+PANES = (("rgb", "RGB"), ("thermal", "Thermal (Iron)"), ("depth", "Depth (Turbo, 0-5 m)"))
+T_WORLD_MASTER_BASE = np.eye(4)
+T_WORLD_MASTER_BASE[:3, 3] = MASTER_BASE_M
+
+
+def _T(wxyz: Any, position: Any) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = vtf.SO3(np.asarray(wxyz, dtype=float)).as_matrix()
+    T[:3, 3] = position
+    return T
+
+
+class TeleopTab:
+    def __init__(
+        self, server: viser.ViserServer, state: StudioState, control: Control, cfg: WorldConfig
+    ):
+        self.server, self.state, self.control = server, state, control
+        gui = server.gui
+        cls = REGISTRY[cfg.scenario]
+        with gui.add_folder("Scenario"):
+            self.scenario = gui.add_dropdown("Scenario", sorted(REGISTRY), initial_value=cls.name)
+            self.variant = gui.add_dropdown("Variant", cls.variants)
+            self.prompt = gui.add_dropdown("Prompt", (DRAWN, *cls.prompts), initial_value=DRAWN)
+            self.lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value=cfg.lighting)
+            self.seed = gui.add_number("Seed", initial_value=cfg.seed, step=1)
+            self.reset = gui.add_button("Reset with a new seed", icon=viser.Icon.REFRESH)
+        with gui.add_folder("Operate"):
+            self.operator = gui.add_text("Operator", initial_value="operator")
+            self.gripper = gui.add_button("Close gripper (G)", icon=viser.Icon.HAND_GRAB)
+            self.record = gui.add_button("Record (R)", color="red", icon=viser.Icon.PLAYER_RECORD)
+            self.stop = gui.add_button("Stop and save", icon=viser.Icon.PLAYER_STOP)
+            self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH)
+        with gui.add_folder("Master joints", expand_by_default=False):
+            self.joints = [
+                gui.add_slider(f"J{i + 1} [rad]", min=-2.9, max=2.9, step=0.01, initial_value=0.0)
+                for i in range(7)
+            ]
+            self.read_joints = gui.add_button("Read the master's joints")
+        with gui.add_folder("Cameras"):
+            empty = np.zeros((224, 224, 3), np.uint8)
+            self.panes = {}
+            self.legends = {}
+            for key, label in PANES:
+                self.panes[key] = gui.add_image(empty, label=label, format="jpeg", jpeg_quality=80)
+                if key == "thermal":
+                    self.legends[key] = gui.add_html(legend_html("iron", 20, 40, "°C", "LWIR"))
+                if key == "depth":
+                    self.legends[key] = gui.add_html(
+                        legend_html("turbo", 0.0, DEPTH_CLIP_M, "m", "Depth")
+                    )
+        self.gizmo = server.scene.add_transform_controls(
+            "/master_target", scale=0.25, line_width=3.0, depth_test=False
+        )
+        self._record_key = gui.add_command("Record / stop", hotkey="R")
+        self._gripper_key = gui.add_command("Toggle the gripper", hotkey="G")
+        self._legend_t = 0.0
+        self._master_q = np.zeros(7)
+        self._master_qadr: np.ndarray | None = None
+        self._wire()
+
+    # ---- callbacks: requests only ------------------------------------------------------------
+    def _wire(self) -> None:
+        allowed = self.control.allowed
+
+        @self.scenario.on_update
+        def _(e: Any) -> None:
+            cls = REGISTRY[self.scenario.value]
+            self.variant.options = cls.variants
+            self.prompt.options = (DRAWN, *cls.prompts)
+            if allowed(e):
+                self._request_world()
+
+        def world_changed(e: Any) -> None:
+            if allowed(e):
+                self._request_world()
+
+        for handle in (self.variant, self.prompt, self.lighting):
+            handle.on_update(world_changed)
+
+        @self.reset.on_click
+        def _(e: Any) -> None:
+            if allowed(e):
+                set_value(self.seed, int(self.seed.value) + 1)
+                self._request_world()
+
+        @self.gizmo.on_update
+        def _(e: Any) -> None:
+            if not allowed(e):
+                with self.state.lock:
+                    self.state.master_target_version += 1  # back on the held target
+                return
+            T_world = _T(self.gizmo.wxyz, self.gizmo.position)
+            self.state.request_target(np.linalg.inv(T_WORLD_MASTER_BASE) @ T_world)
+
+        def toggle_gripper(e: Any) -> None:
+            if allowed(e):
+                self.state.request_gripper(not self.state.get_status().gripper_closed)
+
+        self.gripper.on_click(toggle_gripper)
+        self._gripper_key.on_trigger(toggle_gripper)
+
+        def start(e: Any) -> None:
+            if not allowed(e):
+                return
+            try:
+                operator = clean_text(self.operator.value, what="operator name")[:64]
+            except StudioError as exc:
+                self.state.notify("Not recording", str(exc), client_id=e.client_id)
+                return
+            self.state.request_record("start", operator=operator or "browser")
+
+        self.record.on_click(start)
+
+        @self.stop.on_click
+        def _(e: Any) -> None:
+            if allowed(e):
+                self.state.request_record("stop")
+
+        @self.discard.on_click
+        def _(e: Any) -> None:
+            if allowed(e):
+                self.state.request_record("discard")
+
+        @self._record_key.on_trigger
+        def _(e: Any) -> None:
+            if self.state.get_status().recording in ("recording", "waiting"):
+                if allowed(e):
+                    self.state.request_record("stop")
+            else:
+                start(e)
+
+        def joints_moved(e: Any) -> None:
+            if allowed(e):
+                self.state.request_joints(np.array([s.value for s in self.joints]))
+
+        for slider in self.joints:
+            slider.on_update(joints_moved)
+
+        @self.read_joints.on_click
+        def _(e: Any) -> None:
+            for s, q in zip(self.joints, self._master_q, strict=True):
+                set_value(s, round(float(q), 2))  # server-side: fires no request
+
+    def _request_world(self) -> None:
+        prompt = None if self.prompt.value == DRAWN else self.prompt.value
+        cls = REGISTRY[self.scenario.value]
+        variant = self.variant.value if self.variant.value in cls.variants else None
+        if prompt is not None and prompt not in cls.prompts:
+            prompt = None
+        self.state.request_world(
+            WorldConfig(
+                cls.name,
+                seed=int(self.seed.value),
+                variant=variant,
+                prompt=prompt,
+                lighting=self.lighting.value,
+            )
+        )
+
+    # ---- live view (sensor thread) -----------------------------------------------------------
+    def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
+        self._master_qadr = np.array([world.model.joint(j).qposadr[0] for j in world.master.joints])
+        for s, lo_hi in zip(self.joints, world.model.jnt_range[:7], strict=False):
+            s.min, s.max = float(lo_hi[0]), float(lo_hi[1])
+
+    def show(self, live: LiveFrame) -> None:
+        f = live.frames
+        with self.server.atomic():
+            self.panes["rgb"].image = f.rgb
+            self.panes["thermal"].image = f.thermal_rgb
+            self.panes["depth"].image = f.depth_rgb
+        if live.T_world_target is not None:
+            T = live.T_world_target
+            self.gizmo.position = T[:3, 3]
+            self.gizmo.wxyz = vtf.SO3.from_matrix(T[:3, :3]).wxyz
+        now = time.monotonic()
+        if now - self._legend_t >= LEGEND_EVERY_S:
+            self._legend_t = now
+            lo, hi = np.percentile(f.thermal_c[::4, ::4], (0.5, 99.5))
+            self.legends["thermal"].content = legend_html("iron", lo, hi, "°C", "LWIR")
+            st = self.state.get_status()
+            self.gripper.label = "Open gripper (G)" if st.gripper_closed else "Close gripper (G)"
+            self.record.disabled = st.recording in ("recording", "waiting")
+            self.stop.disabled = self.discard.disabled = st.recording != "recording"
+        if self._master_qadr is not None:
+            self._master_q = live.snapshot.qpos[self._master_qadr].copy()

@@ -1,0 +1,208 @@
+"""The studio in a real browser: each tab driven as a person would, checked through the files.
+
+One studio process serves the module (restarted once, for label persistence); the dataset is
+two scripted mirror episodes collected with sensors (`safenight collect`), plus what the tests
+record through the page. Screenshots of every tab land in tests/app/artifacts/.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from recorder import Dataset, EpisodeReader
+
+from .conftest import Studio, pixels, screenshot
+
+pytestmark = pytest.mark.slow
+T_UI = 90_000  # ms; the machine is shared, software WebGL is slow
+
+
+@pytest.fixture(scope="module")
+def data(workdir: Path) -> Path:
+    d = workdir / "data"
+    subprocess.run(
+        [sys.executable, "-m", "studio.cli", "collect", "--scenario", "mirror"]
+        + ["--episodes", "2", "--out", str(d / "episodes"), "--json"],
+        check=True,
+        capture_output=True,
+    )
+    return d
+
+
+@pytest.fixture(scope="module")
+def studio(data: Path) -> Iterator[Studio]:
+    s = Studio(data)
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def page(browser: object, studio: Studio) -> Iterator[object]:
+    pg = browser.new_page()  # type: ignore[attr-defined]
+    pg.set_default_timeout(T_UI)
+    pg.goto(studio.url)
+    pg.get_by_text("sim t").first.wait_for()
+    pg.locator("canvas").first.wait_for()
+    yield pg
+    pg.close()
+
+
+def tab(page: object, name: str) -> None:
+    page.get_by_role("tab", name=name).click()  # type: ignore[attr-defined]
+    time.sleep(0.5)
+
+
+def pick(page: object, label: str, option: str, nth: int = 0) -> None:
+    page.get_by_label(label).nth(nth).click()  # type: ignore[attr-defined]
+    page.get_by_role("option", name=option, exact=True).click()  # type: ignore[attr-defined]
+
+
+def wait_text(page: object, text: str, timeout_s: float = 90) -> None:
+    page.get_by_text(text).first.wait_for(timeout=timeout_s * 1000)  # type: ignore[attr-defined]
+
+
+def drag_gizmo_x(page: object) -> None:
+    """Grab the gizmo's red (x) handle at its right-most pixel and drag it along the screen."""
+    a = pixels(page).astype(int)[:, :1000]
+    red = (a[..., 0] > 200) & (a[..., 1] < 90) & (a[..., 2] < 130)
+    ys, xs = np.nonzero(red)
+    assert len(xs) > 50, "the master's gizmo is not on screen"
+    i = int(np.argmax(xs))
+    x, y = float(xs[i]) - 3, float(ys[i])
+    mouse = page.mouse  # type: ignore[attr-defined]
+    mouse.move(x, y)
+    mouse.down()
+    for k in range(1, 9):
+        mouse.move(x - 8 * k, y + 2 * k)
+        time.sleep(0.15)
+    mouse.up()
+
+
+def test_page_shows_the_bench_live_panes_and_status(page: object) -> None:
+    wait_text(page, "RTF")
+    wait_text(page, "Control: client")
+    status = page.get_by_text("RTF").first.inner_text()  # type: ignore[attr-defined]
+    assert "master" in status and "slave" in status and "panes" in status, status
+    imgs = page.locator("img")  # type: ignore[attr-defined]
+    assert imgs.count() >= 3
+    screenshot(page, "teleop")
+
+
+def test_a_recording_made_with_the_gizmo_lands_in_the_catalog_at_exact_rates(
+    page: object, data: Path
+) -> None:
+    tab(page, "Teleop")
+    page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
+    wait_text(page, "REC")
+    drag_gizmo_x(page)
+    time.sleep(1.5)
+    page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
+    wait_text(page, "Episode saved")
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    mine = [r for r in rows if r.operator == "operator"]
+    assert len(mine) == 1
+    row = mine[0]
+    m = row.messages
+    n_master, n_cmd = m["/master/joint_states"], m["/slave/joint_commands"]
+    assert n_cmd == m["/slave/joint_states"]
+    assert n_cmd == 2 * n_master  # 1 kHz vs 500 Hz on the same clock
+    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+        master = list(ep.iter_topic("/master/joint_states"))
+        commands = list(ep.iter_topic("/slave/joint_commands"))
+        assert m["/camera/rgb"] > 0 and "/action" in ep.topics
+    assert np.all(np.diff([s.t_ns for s in master]) == 2_000_000)  # exactly 500 Hz
+    assert np.all(np.diff([s.t_ns for s in commands]) == 1_000_000)  # exactly 1 kHz
+    moved = np.abs(master[-1].position - master[0].position).max()
+    assert moved > 1e-3, "dragging the gizmo did not move the master"
+    screenshot(page, "teleop_recorded")
+
+
+def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
+    page: object, data: Path
+) -> None:
+    tab(page, "Train")
+    pick(page, "Episodes", "all")
+    pick(page, "Preset", "tiny")
+    steps = page.get_by_label("Steps")  # type: ignore[attr-defined]
+    steps.fill("3")
+    steps.press("Enter")
+    name = page.get_by_label("Run name")  # type: ignore[attr-defined]
+    name.fill("tiny3")
+    name.press("Enter")
+    time.sleep(0.5)
+    page.get_by_role("button", name="Start training").click()  # type: ignore[attr-defined]
+    wait_text(page, "done, step 3/3", timeout_s=240)
+    assert any((data / "runs" / "tiny3" / "checkpoints").glob("*.pt"))
+    screenshot(page, "train")
+    tab(page, "Replay")
+    checkpoint = page.get_by_label("Checkpoint").first  # type: ignore[attr-defined]
+    assert checkpoint.input_value() == "tiny3"
+
+
+def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
+    page: object, data: Path
+) -> None:
+    tab(page, "Replay")
+    pick(page, "Checkpoint", "tiny3", nth=1)  # B: the same policy, filter off
+    page.get_by_role("button", name="Run side by side").click()  # type: ignore[attr-defined]
+    wait_text(page, "Replay finished", timeout_s=240)
+    text = page.inner_text("body")  # type: ignore[attr-defined]
+    assert "filter on" in text and "filter off" in text and "interventions" in text
+    assert "A intervention [rad]" in text  # the timeline under the scrubber
+    with Dataset.open(data / "replays") as ds:
+        rows, _ = ds.episodes()
+    assert len(rows) == 2
+    with EpisodeReader.open(data / "replays" / rows[0].path) as ep:
+        assert ep.topics["/safety/filter"].count > 0
+    screenshot(page, "replay")
+
+
+def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
+    page: object, browser: object, studio: Studio, data: Path
+) -> None:
+    tab(page, "Dataset")
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    target = [r for r in rows if r.operator == "operator"][0].episode_id
+    pick(page, "Episode", target)
+    time.sleep(1.0)
+    page.get_by_label("Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
+    page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
+    page.get_by_role("button", name="Success", exact=True).click()  # type: ignore[attr-defined]
+    wait_text(page, "label **success**".replace("**", ""))
+    screenshot(page, "dataset")
+    studio.stop()
+    again = Studio(data)
+    try:
+        pg = browser.new_page()  # type: ignore[attr-defined]
+        pg.set_default_timeout(T_UI)
+        pg.goto(again.url)
+        tab(pg, "Dataset")
+        pick(pg, "Episode", target)
+        wait_text(pg, "gizmo episode, reviewed")
+        assert "label success" in pg.inner_text("body").replace("*", "")
+        pg.close()
+    finally:
+        assert again.stop() == 0
+    with Dataset.open(data / "episodes") as ds:
+        row = ds.catalog.get(target)
+    assert row.label == "success" and row.note == "gizmo episode, reviewed"
+
+
+def test_names_typed_in_the_browser_cannot_leave_the_data_directory(data: Path) -> None:
+    from studio.app.paths import DataDir
+    from studio.errors import StudioError
+
+    d = DataDir.at(data)
+    for bad in ("../escape", "/etc", "a/b", ".hidden", "", "x" * 65):
+        with pytest.raises(StudioError):
+            d.child(d.runs, bad)
+    assert d.child(d.runs, "run-1.a") == d.runs / "run-1.a"
