@@ -160,7 +160,8 @@ class StudioServer:
             while self.physics.is_alive() and self.sensors.is_alive():
                 self.poll()
                 time.sleep(0.25)
-            log.error("a studio thread stopped; shutting down")
+            if not self.state.stop.is_set():
+                log.error("a studio thread stopped; shutting down")
         finally:
             self.close()
 

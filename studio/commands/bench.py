@@ -16,6 +16,7 @@ BENCHES: dict[str, str] = {
     "teleop": "studio.teleop.bench:bench_teleop",
     "record": "recorder.bench:bench_record",
     "policy": "policy.bench:bench_policy",
+    "studio": "studio.app.bench:bench_studio",
 }
 
 

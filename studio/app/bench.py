@@ -1,0 +1,111 @@
+"""`safenight bench studio --json`: what a connected browser sees while the studio streams.
+
+Starts the studio in this process (a temporary data directory, a free port, hot_cold), opens
+the page in Debian's Chromium through Playwright, and measures over a window:
+- pane_fps: updates per second of each live pane's <img> seen in the browser (the slowest);
+- ws_bytes_per_s: websocket payload bytes per second received by the browser;
+- rtf: simulated / wall time of the physics thread over the window;
+- sensor_fps: frames the sensor thread rendered per second (server side).
+Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+import threading
+import time
+from typing import Any
+
+from studio.errors import StudioError
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+COUNT_SRC_CHANGES = """() => {
+  window.__paneUpdates = new Map();
+  new MutationObserver((ms) => { for (const m of ms) {
+
+    window.__paneUpdates.set(m.target, (window.__paneUpdates.get(m.target) || 0) + 1);
+  }}).observe(document.body, {attributes: true, attributeFilter: ['src'], subtree: true});
+}"""
+READ_COUNTS = "() => Array.from(window.__paneUpdates.values()).sort((a, b) => b - a)"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def bench_studio(*, quick: bool = False) -> dict[str, Any]:
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        raise StudioError(
+            "bench studio needs the `playwright` package (pip install -e '.[test]')"
+        ) from None
+    from studio.app.server import StudioServer
+    from studio.sim.scene import WorldConfig
+
+    window_s = 6.0 if quick else 20.0
+    with tempfile.TemporaryDirectory(prefix="bench-studio-") as data:
+        port = _free_port()
+        app = StudioServer(port=port, data_dir=data, config=WorldConfig("hot_cold"))
+        serving = threading.Thread(target=app.serve_forever, name="bench-serve", daemon=True)
+        serving.start()
+        received = [0]
+        try:
+            with (
+                tempfile.TemporaryDirectory(prefix="bench-chromium-") as profile,
+                sync_playwright() as pw,
+            ):
+                ctx = pw.chromium.launch_persistent_context(
+                    profile, executable_path=CHROMIUM, headless=True, args=ARGS
+                )
+                page = ctx.new_page()
+                page.set_default_timeout(120_000)
+
+                def on_ws(ws: Any) -> None:
+                    ws.on(
+                        "framereceived",
+                        lambda payload: received.__setitem__(0, received[0] + len(payload)),
+                    )
+
+                page.on("websocket", on_ws)
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.get_by_text("RTF").first.wait_for()
+                time.sleep(3.0)  # meshes uploaded, streaming steady
+                page.evaluate(COUNT_SRC_CHANGES)
+                bytes0, frames0 = received[0], app.sensors.frames_rendered
+                with app.state.lock:
+                    step0 = app.physics.session.step_index
+                t0 = time.perf_counter()
+                time.sleep(window_s)
+                wall = time.perf_counter() - t0
+                with app.state.lock:
+                    step1 = app.physics.session.step_index
+                counts = page.evaluate(READ_COUNTS)
+                bytes1, frames1 = received[0], app.sensors.frames_rendered
+                ctx.close()
+        finally:
+            app.state.stop.set()
+            serving.join(timeout=60)
+    panes = sorted(counts, reverse=True)[:3]
+    return {
+        "pane_fps": round(min(panes) / wall, 2) if len(panes) == 3 else 0.0,
+        "pane_fps_each": [round(c / wall, 2) for c in panes],
+        "ws_bytes_per_s": round((bytes1 - bytes0) / wall),
+        "rtf": round((step1 - step0) * 1e-3 / wall, 3),
+        "sensor_fps": round((frames1 - frames0) / wall, 2),
+        "window_s": round(wall, 1),
+        "client": "Chromium (headless, software WebGL) via Playwright",
+        "targets": {"pane_fps": ">= 15", "rtf": ">= 1.0"},
+    }
