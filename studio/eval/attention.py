@@ -86,7 +86,6 @@ def attention_map(
     share of each token group."""
     import torch
 
-    from policy import flow
     from policy.model import Context
 
     model, cfg = policy.model, policy.config.model
@@ -114,7 +113,11 @@ def attention_map(
             weights.append(torch.stack([wi[0] for wi in w]))  # (blocks, heads, Q, L)
             return v
 
-        chunk = flow.euler_sample(velocity, noise, cfg.flow_steps)
+        # flow.euler_sample's integration, with gradients kept for Grad-CAM
+        x, dt = noise, 1.0 / cfg.flow_steps
+        for k in range(cfg.flow_steps):
+            x = x + dt * velocity(x, torch.full((1,), k * dt, device=x.device)).float()
+        chunk = x
         chunk[0, 0, :3].norm().backward()
     thermal = list(layout).index("thermal")
     grad, act = z.grad[thermal], z[thermal].detach()  # (T, Dv)

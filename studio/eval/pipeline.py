@@ -96,24 +96,22 @@ def collect(cfg: PipelineConfig, progress: Progress) -> int:
 
 
 class DecodedEpisodes:
-    """An episode source whose samples are decoded once and kept: the four variants train on
-    the same samples, and decoding three JPEG views per sample otherwise dominates a CPU step."""
+    """An episode source that keeps every sample it has decoded: the four variants train on the
+    same samples, and decoding three JPEG views per sample otherwise dominates a CPU step."""
 
     def __init__(self, source: Any, progress: Progress):
         self.source, self.horizon, self._progress = source, source.horizon, progress
-        self._samples: list[Any] | None = None
+        self._samples: dict[int, Any] = {}
 
     def __len__(self) -> int:
         return len(self.source)
 
     def __getitem__(self, index: int) -> Any:
-        if self._samples is None:
-            n, out = len(self.source), []
-            for i in range(n):
-                out.append(self.source[i])
-                if i % 50 == 0 or i == n - 1:
-                    self._progress("decode samples", i + 1, n, "")
-            self._samples = out
+        if index not in self._samples:
+            self._samples[index] = self.source[index]
+            n = len(self._samples)
+            if n % 50 == 0:
+                self._progress("decoded samples", n, len(self.source), "")
         return self._samples[index]
 
     def prompts(self) -> tuple[str, ...]:

@@ -238,7 +238,10 @@ def run_sweep(
         "sweep: %d tasks, %d already done, %d to run", len(tasks), len(tasks) - len(todo), len(todo)
     )
     finished = len(tasks) - len(todo)
+    torn = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
     with path.open("a") as f:
+        if torn:  # a kill mid-line: start the next record on its own line
+            f.write("\n")
         for record in run_tasks(todo, jobs=jobs):
             f.write(json.dumps(record) + "\n")
             f.flush()

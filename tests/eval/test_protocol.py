@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from policy.safety import workcells as wc
-from studio.eval import protocol as P
+from studio.eval import protocol as P  # noqa: N812
 from studio.eval.protocol import TrialSpec, run_trial
 from studio.eval.rollout import filter_for
 from studio.eval.stats import wilson
@@ -80,7 +80,9 @@ def test_the_classifier_maps_synthetic_displacements_to_the_templates():
     assert P.classify_direction([np.nan, 0.0, -0.2], t) == P.DIRECTION_ERROR
     a = np.deg2rad(44.0)
     assert P.classify_direction([-np.sin(a), 0, -np.cos(a)], t) == "near"  # nearest wins
-    single = P.mirror_templates(World(WorldConfig("mirror", seed=0, variant="single_box")).scenario, tip)
+    single = P.mirror_templates(
+        World(WorldConfig("mirror", seed=0, variant="single_box")).scenario, tip
+    )
     assert set(single) == {"far", "near"}  # no image without a mirror
 
 

@@ -1,0 +1,143 @@
+"""The sweep and its report on two tiny checkpoints with N=2: a well-formed table, CSV, JSON and
+plot; a resumed sweep skips finished cells; the eval / eval-sweep / attention commands."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import cv2
+import pytest
+import torch
+
+from policy.config import preset
+from policy.data import SyntheticEpisodes
+from policy.train import train
+from studio.cli import main
+from studio.eval.report import summarise
+from studio.eval.sweep import TRIALS_FILE, discover_runs, plan, read_trials, run_sweep
+
+torch.set_num_threads(1)
+SMOKE_S = 0.1  # closed-loop limit: one policy tick, enough to exercise the path
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    for v in ("rgb", "rgbt"):
+        cfg = preset("tiny", model={"variant": v, "text_encoder": "hash"}, steps=2)
+        train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), root / v, device="cpu")
+    return root
+
+
+def test_runs_are_discovered_with_their_variants(runs, tmp_path):
+    assert sorted(r.variant for r in discover_runs(runs)) == ["rgb", "rgbt"]
+    assert all(
+        r.scenario is None and r.checkpoint == "step_0000002.pt" for r in discover_runs(runs)
+    )
+    with pytest.raises(Exception, match="no training runs"):
+        discover_runs(tmp_path)
+
+
+def test_a_sweep_of_two_checkpoints_writes_a_well_formed_report_and_resumes(runs, tmp_path, capsys):
+    argv = ["eval-sweep", "--runs", str(runs), "--out", str(tmp_path), "--trials", "2"]
+    argv += ["--time-limit", str(SMOKE_S), "--json", "--docs", str(tmp_path / "docs.md")]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    # 4 cases x 2 lightings x 2 filters x 2 variants = 32 cells, 2 trials each
+    assert (first["cells"], first["trials"], first["resumed"]) == (32, 64, 0)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert len(doc["cells"]) == 32 and doc["meta"]["machine"] and doc["meta"]["date"]
+    for cell in doc["cells"]:
+        assert cell["trials"] == 2 and 0 <= cell["successes"] <= 2
+        lo, hi = cell["wilson_95"]
+        assert 0 <= lo <= cell["success_rate"] <= hi <= 1
+        assert cell["paper_success_rate"] is not None
+        assert (cell["wrong_target"] is None) == (cell["case"] == "buried")
+        if cell["filter"] == "on":
+            assert cell["violations"] == 0
+        else:
+            assert cell["interventions"] == 0
+    rows = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert len(rows) == 32 and {"case", "variant", "wilson_95", "violations"} <= set(rows[0])
+    md = (tmp_path / "results.md").read_text()
+    assert "| 1. Hot/Cold Bottle |" in md and "| 3b. Mirror Rejection Success |" in md
+    assert "86%" in md and "19/20" in md  # the paper's numbers next to this run's
+    assert (tmp_path / "docs.md").read_text().startswith(md[:200])
+    png = cv2.imread(str(tmp_path / "results.png"))
+    assert png is not None and png.shape[0] > 400 and png.std() > 0
+    lines = (tmp_path / TRIALS_FILE).read_text().splitlines()
+    assert len(lines) == 64
+
+    assert main(argv) == 0  # resumed: every trial is already there
+    again = json.loads(capsys.readouterr().out)
+    assert (again["resumed"], again["ran"]) == (64, 0)
+    assert len((tmp_path / TRIALS_FILE).read_text().splitlines()) == 64
+
+
+def test_a_killed_sweep_resumes_where_it_stopped_and_workers_run_in_parallel(runs, tmp_path):
+    tasks = plan(discover_runs(runs), trials=2, cases=["mirror"], lightings=["normal"], seed=5)
+    assert len(tasks) == 8 and len({t.key for t in tasks}) == 8
+    run_sweep(tasks[:3], tmp_path)
+    with (tmp_path / TRIALS_FILE).open("a") as f:
+        f.write('{"key": "torn')  # a kill mid-write
+    seen = []
+    records = run_sweep(tasks, tmp_path, jobs=2, on_record=lambda r, d, n: seen.append(r["key"]))
+    assert sorted(seen) == sorted(t.key for t in tasks[3:])
+    assert [r["key"] for r in records] == [t.key for t in tasks]
+    assert len(read_trials(tmp_path / TRIALS_FILE)) == 8
+    assert {c.trials for c in summarise(records)} == {2}
+
+
+def test_eval_prints_one_cell_as_json(runs, capsys):
+    argv = ["eval", "--checkpoint", str(runs / "rgbt"), "--scenario", "mirror", "--trials", "2"]
+    assert main([*argv, "--lighting", "dim", "--filter", "off", "--json"]) == 0
+    cell = json.loads(capsys.readouterr().out)
+    keys = {"scenario", "lighting", "filter", "variant", "trials", "successes", "success_rate"}
+    keys |= {"wilson_95", "wrong_target", "violations", "interventions"}
+    assert keys <= set(cell)
+    assert (cell["scenario"], cell["lighting"], cell["filter"]) == ("mirror", "dim", "off")
+    assert (cell["variant"], cell["trials"]) == ("rgbt", 2)
+
+
+def test_eval_rejects_bad_input_with_one_line_and_exit_2(runs, tmp_path, capsys):
+    base = ["eval", "--scenario", "hot_cold"]
+    assert main([*base, "--checkpoint", str(tmp_path), "--trials", "1"]) == 2
+    assert "no training runs" in capsys.readouterr().err
+    assert main([*base, "--checkpoint", str(runs / "rgb"), "--trials", "0"]) == 2
+    assert "--trials must be at least 1, got 0" in capsys.readouterr().err
+    assert main([*base, "--checkpoint", "oracle", "--case", "mirror"]) == 2
+    assert "--case applies to --scenario mirror only" in capsys.readouterr().err
+
+
+def test_attention_reports_entropy_correlation_and_mass_with_and_without_thermal(
+    runs, tmp_path, capsys
+):
+    argv = ["attention", "--checkpoint", str(runs / "rgbt"), "--out", str(tmp_path)]
+    assert main([*argv, "--episodes", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for name in ("with_thermal", "without_thermal"):
+        m = out[name]
+        assert 0 < m["entropy"] <= 1 and -1 <= m["pearson_r"] <= 1
+        assert 0 <= m["hot_mass"] <= 1 and 0 < m["hot_area"] < 1
+        assert sum(m["view_share"].values()) == pytest.approx(1.0, abs=1e-3)
+    assert out["paper"]["with_thermal"]["entropy"] == 0.052
+    overlay = cv2.imread(str(tmp_path / "overlay_000.png"))
+    assert overlay is not None and overlay.shape == (224, 3 * 224, 3)
+    assert main(["attention", "--checkpoint", str(runs / "rgb"), "--out", str(tmp_path)]) == 2
+    assert "needs a thermal-equipped policy" in capsys.readouterr().err
+
+
+def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, capsys):
+    argv = ["reproduce", "--scenario", "mirror", "--preset", "tiny", "--out", str(tmp_path)]
+    argv += ["--episodes", "1", "--steps", "2", "--trials", "1", "--variants", "rgbt", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {c["case"] for c in out["cells"]} == {"single_box", "mirror"}
+    assert len(out["cells"]) == 2 * 2 * 2 and all(c["variant"] == "rgbt" for c in out["cells"])
+    assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
+    assert (tmp_path / "runs" / "mirror" / "rgbt" / "checkpoints" / "step_0000002.pt").is_file()
+    assert (tmp_path / "report" / "results.md").is_file()
+    assert main(argv) == 0  # everything resumes: nothing is recorded, trained or run again
+    assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
+    assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
