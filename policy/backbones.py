@@ -32,12 +32,27 @@ from policy.config import TEXT_ENCODERS, VISION_BACKBONES, ModelConfig, PolicyEr
 log = logging.getLogger(__name__)
 
 
+def sincos_2d(grid: int, dim: int) -> torch.Tensor:
+    """Fixed 2-D sine-cosine position embedding `(1, grid * grid, dim)` (as in MAE): patch
+    coordinates are readable from the start, which a small model trained from scratch needs."""
+    if dim % 4:
+        raise PolicyError(f"vision_dim must be divisible by 4 for 2-D positions, got {dim}")
+    freqs = 1.0 / 10000 ** (torch.arange(dim // 4, dtype=torch.float32) / (dim // 4))
+    ys, xs = torch.meshgrid(torch.arange(grid), torch.arange(grid), indexing="ij")
+    parts = []
+    for coord in (xs.flatten(), ys.flatten()):
+        args = coord.float()[:, None] * freqs[None]
+        parts += [torch.sin(args), torch.cos(args)]
+    return torch.cat(parts, dim=1)[None]
+
+
 class VisionBackbone(nn.Module):
     """Base: `forward(images: (N, 3, S, S) in [0, 1]) -> (N, num_tokens, out_dim)`."""
 
     out_dim: int
     num_tokens: int
     frozen: bool = False
+    pos: torch.Tensor
 
 
 class ViTBackbone(VisionBackbone):
@@ -46,7 +61,7 @@ class ViTBackbone(VisionBackbone):
         self.out_dim, grid = cfg.vision_dim, cfg.image_size // cfg.patch_size
         self.num_tokens = grid * grid
         self.patch = nn.Conv2d(3, cfg.vision_dim, cfg.patch_size, stride=cfg.patch_size)
-        self.pos = nn.Parameter(torch.randn(1, self.num_tokens, cfg.vision_dim) * 0.02)
+        self.register_buffer("pos", sincos_2d(grid, cfg.vision_dim), persistent=False)
         layer = nn.TransformerEncoderLayer(
             cfg.vision_dim,
             cfg.vision_heads,
@@ -75,7 +90,7 @@ class CNNBackbone(VisionBackbone):
             layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1), nn.GroupNorm(1, c_out)]
             layers.append(nn.GELU())
         self.net = nn.Sequential(*layers)
-        self.pos = nn.Parameter(torch.randn(1, self.num_tokens, d) * 0.02)
+        self.register_buffer("pos", sincos_2d(cfg.image_size // 8, d), persistent=False)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.net(images * 2.0 - 1.0).flatten(2).transpose(1, 2) + self.pos

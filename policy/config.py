@@ -33,7 +33,7 @@ VISION_BACKBONES: tuple[str, ...] = ("vit", "cnn", "hf")
 TEXT_ENCODERS: tuple[str, ...] = ("minilm", "hash")
 
 OBS_IMAGE_SIZE = 224  # [px] the observation contract: three 224x224x3 uint8 views
-STATE_DIM = 8  # 7 slave joint positions [rad] + gripper opening (0 open .. 1 closed)
+STATE_DIM = 8  # 7 slave joint positions [rad] + gripper as /slave/joint_states has it (width [m])
 ACTION_DIM = 7  # EE translation delta [m] (3), axis-angle delta [rad] (3), gripper 0/1
 
 

@@ -158,8 +158,8 @@ class SyntheticEpisodes:
                 f"{num_episodes}, {steps}, {horizon}"
             )
         self.horizon, self.steps = horizon, steps
-        rng = np.random.default_rng(seed)
-        self._J = rng.normal(size=(3, STATE_DIM - 1))  # ee position -> "joints", fixed per source
+        # ee position -> "joints": one fixed linear map (the robot), whatever the seed
+        self._J = np.random.default_rng(7).normal(size=(3, STATE_DIM - 1))
         self._episodes = [
             self._script(np.random.default_rng([seed, e])) for e in range(num_episodes)
         ]

@@ -103,7 +103,8 @@ def load_model_state(model: VLAModel, state: Mapping[str, torch.Tensor], origin:
 @dataclass(frozen=True)
 class Observation:
     """What the policy sees: three (224, 224, 3) uint8 views (a disabled one may be None), the
-    prompt and the slave joint state `(8,)`: 7 joint positions [rad], gripper (0 open, 1 shut)."""
+    prompt and the slave joint state `(8,)`: 7 joint positions [rad] and the gripper as recorded
+    on /slave/joint_states (width [m]); the trained normaliser absorbs its scale."""
 
     rgb: np.ndarray | None
     thermal: np.ndarray | None
