@@ -24,9 +24,22 @@ from policy.model import VLAModel
 from policy.train import train
 
 PRESET = "cpu"
+# One intra-op thread for acting: a single observation gains little from a second thread, and in
+# the studio the policy shares the two cores with physics and rendering, where oversubscribed
+# OpenMP threads turn ~20 ms into seconds. Training uses torch's default.
+ACT_THREADS = 1
 
 
-def _act_ms(repeats: int) -> dict[str, float]:
+def _act_ms(repeats: int, threads: int) -> dict[str, float]:
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        return _time_act(repeats)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _time_act(repeats: int) -> dict[str, float]:
     cfg = preset(PRESET, model={"text_encoder": "hash"})
     torch.manual_seed(0)
     model = VLAModel(cfg.model)
@@ -80,12 +93,13 @@ def _train_rate(steps: int) -> tuple[float, dict[str, int]]:
 
 
 def bench_policy(*, quick: bool = False) -> dict[str, Any]:
-    act = _act_ms(10 if quick else 100)
-    rate, params = _train_rate(6 if quick else 30)
+    act = _act_ms(10 if quick else 50, ACT_THREADS)
+    rate, params = _train_rate(6 if quick else 20)
     return {
         "preset": PRESET,
         "device": "cpu",
-        "torch_threads": torch.get_num_threads(),
+        "act_threads": ACT_THREADS,
+        "train_threads": torch.get_num_threads(),
         "act_ms": act["p50"],
         "act_ms_p90": act["p90"],
         "flow_steps": preset(PRESET).model.flow_steps,
