@@ -49,6 +49,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="trials.jsonl + results.*")
     p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
+    p.add_argument("--mirror-trials", type=int, default=None, help="N per Scenario III cell")
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
     p.add_argument("--lightings", nargs="+", default=list(LIGHTINGS), choices=LIGHTINGS)
     p.add_argument("--filters", nargs="+", default=["off", "on"], choices=("off", "on"))
@@ -79,6 +80,7 @@ def register(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=24, help="scripted demonstrations")
     p.add_argument("--steps", type=int, default=None, help="training steps (preset default)")
     p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
+    p.add_argument("--mirror-trials", type=int, default=None, help="N per Scenario III cell")
     p.add_argument("--variants", nargs="+", default=["rgb", "rgbd", "rgbt", "rgbtd"])
     p.add_argument("--jobs", type=int, default=1, help="sweep worker processes")
     p.add_argument("--device", default="cpu", help="training device: cpu, cuda, auto")
@@ -93,6 +95,11 @@ def register(sub: Any) -> None:
 
 def _command_line() -> str:
     return "safenight " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "safenight"
+
+
+def _trials_text(trials: int | None, mirror_trials: int | None) -> str:
+    closed = trials or 50
+    return f"{closed} (rows 1-2), {mirror_trials or trials or 20} per sub-case (rows 3a-b)"
 
 
 def _check_jobs(args: argparse.Namespace) -> None:
@@ -199,7 +206,14 @@ def _write_docs(path: Path | None, report_dir: Path) -> None:
 
 def run_sweep(args: argparse.Namespace) -> int:
     from studio.eval.report import FILES, write_report
-    from studio.eval.sweep import TRIALS_FILE, discover_runs, oracle_run, plan, read_trials
+    from studio.eval.sweep import (
+        TRIALS_FILE,
+        describe_run,
+        discover_runs,
+        oracle_run,
+        plan,
+        read_trials,
+    )
     from studio.eval.sweep import run_sweep as sweep
 
     _check_jobs(args)
@@ -207,6 +221,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     tasks = plan(
         runs,
         trials=args.trials,
+        mirror_trials=args.mirror_trials,
         cases=args.cases,
         lightings=args.lightings,
         filters=[f == "on" for f in args.filters],
@@ -219,9 +234,9 @@ def run_sweep(args: argparse.Namespace) -> int:
         records = sweep(tasks, out, jobs=args.jobs, on_record=_tasks_bar(bar, "sweep", len(tasks)))
     meta = {
         "command": _command_line(),
-        "trials_per_cell": args.trials or "paper (50 / 20)",
+        "trials_per_cell": _trials_text(args.trials, args.mirror_trials),
         "seed": args.seed,
-        "runs": ", ".join(f"{r.variant}: {r.path} ({r.checkpoint})" for r in runs),
+        "runs": "; ".join(describe_run(r) for r in runs),
     }
     doc = write_report(records, out, meta)
     _write_docs(args.docs, out)
@@ -280,6 +295,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         steps=args.steps,
         trials=args.trials,
+        mirror_trials=args.mirror_trials,
         variants=tuple(args.variants),
         jobs=args.jobs,
         seed=args.seed,

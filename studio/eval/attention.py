@@ -190,12 +190,13 @@ def run_attention(
     on_episode: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """The ablation over `episodes` seeds; overlays in `out_dir`; returns the summary."""
+    from policy.config import THERMAL, VARIANTS
     from policy.inference import Policy
 
     if episodes < 1:
         raise StudioError(f"--episodes must be at least 1, got {episodes}")
     policy = Policy.load(checkpoint)
-    if "thermal" not in {"rgbt": "thermal", "rgbtd": "thermal"}.get(policy.variant, ""):
+    if THERMAL not in VARIANTS[policy.variant]:
         raise StudioError(
             f"the attention ablation needs a thermal-equipped policy (rgbt or rgbtd); "
             f"{str(checkpoint)!r} is {policy.variant!r}"

@@ -36,6 +36,7 @@ class PipelineConfig:
     episodes: int = 24
     steps: int | None = None  # training steps (None: the preset's)
     trials: int | None = None  # per cell (None: the paper's N)
+    mirror_trials: int | None = None  # per Scenario III cell (None: as `trials`)
     variants: tuple[str, ...] = VARIANTS
     lightings: tuple[str, ...] = LIGHTINGS
     jobs: int = 1
@@ -168,6 +169,7 @@ def run_pipeline(
     tasks = plan(
         runs,
         trials=cfg.trials,
+        mirror_trials=cfg.mirror_trials,
         cases=cfg.cases,
         lightings=cfg.lightings,
         seed=cfg.seed,
@@ -184,12 +186,15 @@ def run_pipeline(
 
 
 def meta_for(cfg: PipelineConfig, runs: Sequence[Any], command: str) -> dict[str, Any]:
+    from studio.eval.sweep import describe_run
+
     return {
         "command": command,
         "preset": cfg.preset,
-        "trials_per_cell": cfg.trials or "paper (50 / 20)",
+        "trials_per_cell": f"{cfg.trials or 'paper'}"
+        + (f", {cfg.mirror_trials} per Scenario III cell" if cfg.mirror_trials else ""),
         "seed": cfg.seed,
-        "runs": ", ".join(f"{r.variant}: {r.path} ({r.checkpoint})" for r in runs),
+        "runs": "; ".join(describe_run(r) for r in runs),
         "note": f"{cfg.episodes} scripted demonstrations of {cfg.scenario}; "
         f"training steps {cfg.steps or 'preset default'}",
     }

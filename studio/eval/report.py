@@ -135,9 +135,8 @@ def _fmt(case: str, k: int, n: int) -> str:
 
 def _layout_table(cells: list[Cell], *, paper: bool) -> list[str]:
     by = {(c.case, c.lighting, c.filter, c.variant): c for c in cells}
-    variants = [v for v in [*VARIANTS, ORACLE] if any(c.variant == v for c in cells) or paper]
-    if paper:
-        variants = list(VARIANTS)
+    present = {c.variant for c in cells}
+    variants = [*VARIANTS, *([ORACLE] if ORACLE in present and not paper else [])]
     head = ["Task & metric"]
     for lighting, f in COLUMNS:
         for v in variants:
@@ -228,6 +227,19 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         "## Every cell",
         "",
         *_detail_table(cells),
+        "",
+        "## How to read this",
+        "",
+        "- Simulation, not the paper's bench: MuJoCo Panda, scripted demonstrations, the "
+        "project's own small policy (the runs line above gives preset and steps). The paper's "
+        "numbers are printed for orientation, not as targets.",
+        "- Trial i of every cell uses world seed `seed + i` (same layouts, prompts and policy "
+        "noise across variants and filter settings), so cells are paired.",
+        "- Hot/cold runs in the evaluation layouts with the heated upright distractor (never in "
+        "training); Scenario III's mirror layout is never in training either.",
+        "- Scenario III follows the paper's 1-step open-loop rule that a proposal crossing the "
+        "wall is a failure with or without the filter, so its success counts cannot differ "
+        "between the filter columns; only violations and interventions do.",
         "",
         "violations: trials with a collision sphere inside a modelled primitive (zero margin, "
         "measured every 10 ms in closed loop; on the followed 20 cm path in Scenario III). "

@@ -81,6 +81,30 @@ def discover_runs(runs_dir: str | Path) -> list[RunRef]:
     return refs
 
 
+def describe_run(ref: RunRef) -> str:
+    """`variant: path (checkpoint, preset P, S steps)` for a report's provenance line."""
+    if ref.variant == ORACLE:
+        return "oracle: the scripted expert (a ceiling, not a learned result)"
+    import dataclasses
+
+    from policy.config import PRESETS
+
+    try:
+        config = json.loads((Path(ref.path) / "config.json").read_text())
+    except (OSError, ValueError):
+        return f"{ref.variant}: {ref.path} ({ref.checkpoint})"
+    ignore = {"variant", "text_encoder", "backbone_path"}
+    model = {k: v for k, v in config.get("model", {}).items() if k not in ignore}
+    name = "custom"
+    for preset_name, preset in PRESETS.items():
+        fields = dataclasses.asdict(preset.model)
+        if all(fields.get(k) == v for k, v in model.items()):
+            name = preset_name
+            break
+    steps = config.get("train", {}).get("steps", "?")
+    return f"{ref.variant}: {ref.path} ({ref.checkpoint}, preset {name}, {steps} steps)"
+
+
 @dataclass(frozen=True)
 class Task:
     """One trial of one run: what a worker process needs."""
@@ -107,19 +131,22 @@ def plan(
     runs: Iterable[RunRef],
     *,
     trials: int | None = None,
+    mirror_trials: int | None = None,
     cases: Iterable[str] = tuple(CASES),
     lightings: Iterable[str] = LIGHTINGS,
     filters: Iterable[bool] = (False, True),
     seed: int = 0,
     time_limit_s: float | None = None,
 ) -> list[Task]:
-    """The sweep's tasks, cell by cell; `trials` None means the paper's N per case."""
+    """The sweep's tasks, cell by cell: `trials` per cell (None: the paper's N per case),
+    `mirror_trials` per Scenario III sub-case cell if given (the paper's N differs there too)."""
     cases, lightings, filters = list(cases), list(lightings), list(filters)
     for c in cases:
         if c not in CASES:
             raise StudioError(f"Unknown case {c!r}; available: {list(CASES)}")
-    if trials is not None and trials < 1:
-        raise StudioError(f"--trials must be at least 1, got {trials}")
+    for flag, n in (("--trials", trials), ("--mirror-trials", mirror_trials)):
+        if n is not None and n < 1:
+            raise StudioError(f"{flag} must be at least 1, got {n}")
     runs = list(runs)
     tasks = []
     for case in cases:
@@ -134,7 +161,8 @@ def plan(
         for variant in sorted(chosen, key=lambda v: order.index(v) if v in order else 99):
             for lighting in lightings:
                 for filter_on in filters:
-                    for i in range(trials or PAPER_TRIALS[case]):
+                    n = mirror_trials if mirror_trials and scenario == "mirror" else trials
+                    for i in range(n or PAPER_TRIALS[case]):
                         spec = TrialSpec(case, lighting, filter_on, seed + i, time_limit_s)
                         tasks.append(Task(chosen[variant], spec))
     return tasks

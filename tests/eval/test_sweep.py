@@ -39,6 +39,22 @@ def test_runs_are_discovered_with_their_variants(runs, tmp_path):
         discover_runs(tmp_path)
 
 
+def test_the_plan_pairs_cells_by_seed_and_takes_scenario_iii_n_apart(runs):
+    refs = discover_runs(runs)
+    tasks = plan(refs, trials=2, mirror_trials=3, lightings=["dim"], filters=[True], seed=7)
+    count: dict[str, int] = {}
+    for t in tasks:
+        count[t.spec.case] = count.get(t.spec.case, 0) + 1
+    assert count == {"hot_cold": 4, "buried": 4, "single_box": 6, "mirror": 6}
+    seeds = {(t.spec.case, t.run.variant): [] for t in tasks}
+    for t in tasks:
+        seeds[(t.spec.case, t.run.variant)].append(t.spec.seed)
+    assert seeds[("mirror", "rgb")] == seeds[("mirror", "rgbt")] == [7, 8, 9]
+    assert len(plan(refs, cases=["mirror"], lightings=["normal"], filters=[False])) == 2 * 20
+    with pytest.raises(Exception, match="--mirror-trials must be at least 1"):
+        plan(refs, mirror_trials=0)
+
+
 def test_a_sweep_of_two_checkpoints_writes_a_well_formed_report_and_resumes(runs, tmp_path, capsys):
     argv = ["eval-sweep", "--runs", str(runs), "--out", str(tmp_path), "--trials", "2"]
     argv += ["--time-limit", str(SMOKE_S), "--json", "--docs", str(tmp_path / "docs.md")]
