@@ -197,6 +197,31 @@ def _cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def _attention_section(summary: Mapping[str, Any] | None) -> list[str]:
+    """The attention ablation (`safenight attention --out REPORT_DIR/attention`), if run."""
+    if not summary:
+        return []
+    lines = [
+        '## Attention ablation (hot/cold, "Pick the hot water bottle")',
+        "",
+        f"`{summary['checkpoint']}` ({summary['variant']}), {summary['episodes']} episodes, "
+        f"layout {summary['layout']}, initial observation; thermal view as is vs zero-masked.",
+        "",
+        "| input | E (lower: focused) | r (map vs LWIR) | mass on hot bottle | its area (chance) "
+        "| paper E / r / mass |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in ("with_thermal", "without_thermal"):
+        m, p = summary[name], summary["paper"][name]
+        lines.append(
+            f"| {name.replace('_', ' ')} | {m['entropy']:.3f} ± {m['entropy_std']:.3f} | "
+            f"{m['pearson_r']:+.3f} ± {m['pearson_r_std']:.3f} | {100 * m['hot_mass']:.1f}% | "
+            f"{100 * m['hot_area']:.1f}% | {p['entropy']} / {p['pearson_r']:+} / "
+            f"{100 * p['hot_mass']:.1f}% |"
+        )
+    return [*lines, ""]
+
+
 def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
     """The report page: provenance, this run's table, the paper's, and every cell in detail."""
     lines = [
@@ -206,7 +231,7 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         f"{meta['machine']}.",
         "",
     ]
-    for k in ("trials_per_cell", "seed", "runs", "preset", "note"):
+    for k in ("trials_per_cell", "seed", "runs", "note"):
         if meta.get(k) not in (None, "", []):
             lines.append(f"- {k.replace('_', ' ')}: {meta[k]}")
     lines += [
@@ -228,6 +253,7 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         "",
         *_detail_table(cells),
         "",
+        *_attention_section(meta.get("attention")),
         "## How to read this",
         "",
         "- Simulation, not the paper's bench: MuJoCo Panda, scripted demonstrations, the "
@@ -264,6 +290,11 @@ def write_report(
         "machine": machine(),
         **meta,
     }
+    attention = out / "attention" / "attention.json"
+    if attention.is_file():
+        full_meta["attention"] = {
+            k: v for k, v in json.loads(attention.read_text()).items() if k != "episodes_detail"
+        }
     doc = {"meta": full_meta, "cells": [cell_dict(c) for c in cells]}
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     with (out / "results.csv").open("w", newline="") as f:

@@ -14,6 +14,7 @@ from policy.config import preset
 from policy.data import SyntheticEpisodes
 from policy.train import train
 from studio.cli import main
+from studio.eval.attention import PAPER as ATTENTION_PAPER
 from studio.eval.report import summarise
 from studio.eval.sweep import TRIALS_FILE, discover_runs, plan, read_trials, run_sweep
 
@@ -157,3 +158,21 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert main(argv) == 0  # everything resumes: nothing is recorded, trained or run again
     assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
+
+
+def test_the_report_includes_the_attention_ablation_when_it_was_run(tmp_path):
+    from studio.eval.report import write_report
+
+    record = {"case": "mirror", "lighting": "dim", "filter": "off", "variant": "rgbt"}
+    record |= {"success": False, "outcome": "wall", "violations": 4, "interventions": 0}
+    m = {"entropy": 0.5, "entropy_std": 0.1, "pearson_r": 0.2, "pearson_r_std": 0.05}
+    m |= {"hot_mass": 0.3, "hot_area": 0.05}
+    summary = {"checkpoint": "runs/rgbt", "variant": "rgbt", "episodes": 3, "layout": "opaque"}
+    summary |= {"with_thermal": m, "without_thermal": m, "paper": ATTENTION_PAPER}
+    (tmp_path / "attention").mkdir()
+    (tmp_path / "attention" / "attention.json").write_text(json.dumps(summary))
+    doc = write_report([record], tmp_path, {"command": "test"})
+    (cell,) = doc["cells"]
+    assert (cell["wall"], cell["violations"], cell["violation_checks"]) == (1, 1, 4)
+    md = (tmp_path / "results.md").read_text()
+    assert "## Attention ablation" in md and "| with thermal | 0.500 ± 0.100 | +0.200" in md
