@@ -1,9 +1,10 @@
 """The physics thread: owns the `World` and its `TeleopSession`, steps 1 kHz paced to the wall.
 
 Between steps it applies what the page requested (a new world, a master target, joints, the
-gripper, Record / Stop / Discard). It holds `state.lock` while stepping, so the sensor thread's
-snapshots (taken under the same lock) always fall between two steps. It never renders, encodes
-or writes files.
+gripper, Record / Stop / Discard). An episode begins and ends on a 100 ms policy tick, so it
+holds whole periods of every stream (n 1 kHz commands = 2 n 500 Hz master readings). It holds
+`state.lock` while stepping, so the sensor thread's snapshots (taken under the same lock)
+always fall between two steps. It never renders, encodes or writes files.
 """
 
 from __future__ import annotations
@@ -76,6 +77,8 @@ class PhysicsThread(threading.Thread):
             return
         rec = self.recording
         if what in ("stop", "discard"):
+            if rec.sink is not None and self.session.step_index % POLICY_EVERY != 0:
+                return  # end on a policy tick too: whole 10 Hz / 500 Hz / 1 kHz grids
             self._record_pending = None
             if rec.sink is None:
                 return

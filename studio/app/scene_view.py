@@ -1,8 +1,11 @@
 """Mirror a MuJoCo world into viser's 3D scene: one frame per body, its geoms as meshes.
 
 Geoms are uploaded once (mesh geoms from the model's own vertex buffers, primitives through
-trimesh); afterwards only body poses are streamed. Everything hangs under one root frame, so a
-view can be offset (two replays side by side), hidden, or removed as a whole.
+trimesh), without shadows (a software-WebGL browser would draw the scene once more per shadow
+cascade); afterwards only the poses of bodies that moved more than a dead band are streamed, so
+a still scene sends nothing and the browser does not redraw it (viser draws on demand).
+Everything hangs under one root frame, so a view can be offset (two replays side by side),
+hidden, or removed as a whole.
 """
 
 from __future__ import annotations
@@ -10,12 +13,15 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import mujoco
+import numpy as np
 import trimesh
 import viser
 
 from studio.sim import groups
 
 SHOWN_GROUPS = (groups.WORLD, groups.SLAVE_VISUAL, groups.MASTER_VISUAL, groups.RGB_ONLY)
+DEADBAND_M = 2e-4  # a body pose is re-sent when it moved more than this ...
+DEADBAND_QUAT = 2e-4  # ... or turned more than ~0.02 degrees (|dq| of unit quaternions)
 
 
 def geom_mesh(model: mujoco.MjModel, gid: int) -> trimesh.Trimesh | None:
@@ -78,7 +84,13 @@ class SceneView:
                 opacity=float(rgba[3]) if rgba[3] < 1 else None,
                 position=model.geom_pos[gid],
                 wxyz=model.geom_quat[gid],
+                cast_shadow=False,
+                receive_shadow=False,
             )
+        self._bids = np.array(list(self._frames), dtype=int)
+        self._sent_pos = np.full((len(self._bids), 3), np.inf)
+        self._sent_quat = np.zeros((len(self._bids), 4))
+        self.poses_sent = 0
 
     @property
     def visible(self) -> bool:
@@ -88,12 +100,27 @@ class SceneView:
     def visible(self, value: bool) -> None:
         self._root.visible = value
 
-    def update(self, data: mujoco.MjData) -> None:
-        """Body poses of `data` (a snapshot, or data only this thread writes)."""
+    def update(self, data: mujoco.MjData) -> int:
+        """Body poses of `data` (a snapshot, or data only this thread writes); only those that
+        moved beyond the dead band are sent. Returns how many were sent."""
+        if not len(self._bids):
+            return 0
+        pos, quat = data.xpos[self._bids], data.xquat[self._bids]
+        turned = np.minimum(  # q and -q are the same rotation
+            np.abs(quat - self._sent_quat).max(axis=1), np.abs(quat + self._sent_quat).max(axis=1)
+        )
+        moved = (np.abs(pos - self._sent_pos).max(axis=1) > DEADBAND_M) | (turned > DEADBAND_QUAT)
+        idx = np.flatnonzero(moved)
+        if not len(idx):
+            return 0
         with self.server.atomic():
-            for bid, frame in self._frames.items():
-                frame.position = data.xpos[bid]
-                frame.wxyz = data.xquat[bid]
+            for i in idx:
+                frame = self._frames[int(self._bids[i])]
+                frame.position = pos[i]
+                frame.wxyz = quat[i]
+        self._sent_pos[idx], self._sent_quat[idx] = pos[idx], quat[idx]
+        self.poses_sent += len(idx)
+        return len(idx)
 
     def remove(self) -> None:
         """Remove the root and everything under it (viser removes children with the parent)."""

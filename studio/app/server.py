@@ -54,6 +54,9 @@ class StudioServer:
         )
         self.server.initial_camera.position = (1.5, -2.1, 1.0)
         self.server.initial_camera.look_at = (0.25, -0.7, 0.25)
+        # No shadow maps: each cascade is another pass over the scene, and a browser without
+        # a GPU (software WebGL) then draws a frame in seconds, holding up the panes behind it.
+        self.server.scene.configure_default_lights(cast_shadow=False)
         self.state = StudioState()
         self.control = Control(self.server)
         cfg = config or WorldConfig("hot_cold")

@@ -118,3 +118,18 @@ def pixels(page: object) -> np.ndarray:
     from PIL import Image
 
     return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))  # type: ignore[attr-defined]
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    """On a failure, keep the page's DOM and a screenshot next to the other artifacts."""
+    outcome = yield
+    report = outcome.get_result()
+    page = getattr(item, "funcargs", {}).get("page")
+    if report.failed and call.when == "call" and page is not None:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        try:
+            (ARTIFACTS / f"{item.name}.html").write_text(page.content())
+            page.screenshot(path=str(ARTIFACTS / f"{item.name}-failed.png"))
+        except Exception:  # the page itself may be gone
+            pass

@@ -7,6 +7,7 @@ record through the page. Screenshots of every tab land in tests/app/artifacts/.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -62,6 +63,13 @@ def tab(page: object, name: str) -> None:
 def pick(page: object, label: str, option: str, nth: int = 0) -> None:
     page.get_by_label(label).nth(nth).click()  # type: ignore[attr-defined]
     page.get_by_role("option", name=option, exact=True).click()  # type: ignore[attr-defined]
+
+
+def text_input(page: object, label: str) -> object:
+    """viser's text inputs are not tied to their <label> (no id), so find the input next to it."""
+    exact = re.compile(f"^{re.escape(label)}$")
+    lab = page.locator("label").filter(has_text=exact).first  # type: ignore[attr-defined]
+    return lab.locator("xpath=ancestor::*[.//input][1]//input").first
 
 
 def wait_text(page: object, text: str, timeout_s: float = 90) -> None:
@@ -134,7 +142,7 @@ def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
     steps = page.get_by_label("Steps")  # type: ignore[attr-defined]
     steps.fill("3")
     steps.press("Enter")
-    name = page.get_by_label("Run name")  # type: ignore[attr-defined]
+    name = text_input(page, "Run name")
     name.fill("tiny3")
     name.press("Enter")
     time.sleep(0.5)
@@ -174,7 +182,7 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     target = [r for r in rows if r.operator == "operator"][0].episode_id
     pick(page, "Episode", target)
     time.sleep(1.0)
-    page.get_by_label("Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
+    text_input(page, "Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
     page.get_by_role("button", name="Success", exact=True).click()  # type: ignore[attr-defined]
     wait_text(page, "label **success**".replace("**", ""))
