@@ -204,12 +204,12 @@ def _policy_for(run: RunRef) -> Any:
     return _POLICIES[run.run_id]
 
 
-def _init_worker() -> None:
+def _init_worker(torch_threads: int = 1) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import torch
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(torch_threads)
 
 
 def execute(task: Task) -> dict[str, Any]:
@@ -230,14 +230,22 @@ def execute(task: Task) -> dict[str, Any]:
     }
 
 
-def run_tasks(tasks: list[Task], *, jobs: int = 1) -> Iterator[dict[str, Any]]:
-    """Records of `tasks` as they finish (in this process when `jobs` is 1)."""
+def run_tasks(
+    tasks: list[Task], *, jobs: int = 1, torch_threads: int | None = 1
+) -> Iterator[dict[str, Any]]:
+    """Records of `tasks` as they finish (in this process when `jobs` is 1). Each process runs
+    torch on `torch_threads` threads (None: leave this process's setting): one policy act is
+    small, and oversubscribed OpenMP threads on shared cores cost more than they give."""
     if jobs <= 1:
+        if torch_threads is not None:
+            _init_worker(torch_threads)
         for t in tasks:
             yield execute(t)
         return
     ctx = multiprocessing.get_context("spawn")  # no fork after torch / EGL initialised
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(
+        jobs, mp_context=ctx, initializer=_init_worker, initargs=(torch_threads or 1,)
+    ) as pool:
         futures = [pool.submit(execute, t) for t in tasks]
         for future in as_completed(futures):  # written as each finishes: a kill loses little
             yield future.result()
