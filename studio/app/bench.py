@@ -1,7 +1,9 @@
 """`safenight bench studio --json`: what a connected browser sees while the studio streams.
 
 Starts the studio in this process (a temporary data directory, a free port, hot_cold), opens
-the page in Debian's Chromium through Playwright, and measures over a window:
+the page in Debian's Chromium through Playwright, and measures over two windows, one with the
+bench still ("idle") and one while the master's target moves along a 4 cm circle at 0.5 Hz as
+a gizmo drag would move it ("teleop", the issue's condition; its figures are the top-level ones):
 - pane_fps: updates per second of each live pane's <img> seen in the browser (the slowest);
 - ws_bytes_per_s: websocket payload bytes per second received by the browser;
 - rtf: simulated / wall time of the physics thread over the window;
@@ -11,11 +13,14 @@ Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 
 from __future__ import annotations
 
+import math
 import socket
 import tempfile
 import threading
 import time
 from typing import Any
+
+import numpy as np
 
 from studio.errors import StudioError
 
@@ -83,21 +88,52 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.get_by_text("RTF").first.wait_for()
                 time.sleep(3.0)  # meshes uploaded, streaming steady
-                page.evaluate(COUNT_SRC_CHANGES)
-                bytes0, frames0 = received[0], app.sensors.frames_rendered
-                with app.state.lock:
-                    step0 = app.physics.session.step_index
-                t0 = time.perf_counter()
-                time.sleep(window_s)
-                wall = time.perf_counter() - t0
-                with app.state.lock:
-                    step1 = app.physics.session.step_index
-                counts = page.evaluate(READ_COUNTS)
-                bytes1, frames1 = received[0], app.sensors.frames_rendered
+                windows = {"idle": measure(app, page, received, window_s)}
+                moving = threading.Event()
+                mover = threading.Thread(target=_move_master, args=(app, moving), daemon=True)
+                mover.start()
+                try:
+                    windows["teleop"] = measure(app, page, received, window_s)
+                finally:
+                    moving.set()
+                    mover.join(timeout=5)
                 ctx.close()
         finally:
             app.state.stop.set()
             serving.join(timeout=60)
+    return {
+        **windows["teleop"],
+        "idle": windows["idle"],
+        "client": "Chromium (headless, software WebGL) via Playwright",
+        "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
+    }
+
+
+def _move_master(app: Any, stop: threading.Event) -> None:
+    """A 4 cm circle at 0.5 Hz around the master's target, requested at 30 Hz (a gizmo drag)."""
+    with app.state.lock:
+        T0 = np.array(app.physics.session.master.T_base_target, dtype=float)
+    t0 = time.perf_counter()
+    while not stop.wait(1 / 30):
+        a = 2 * math.pi * 0.5 * (time.perf_counter() - t0)
+        T = T0.copy()
+        T[:3, 3] += 0.04 * np.array([math.cos(a) - 1.0, math.sin(a), 0.0])
+        app.state.request_target(T)
+    app.state.request_target(T0)
+
+
+def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[str, Any]:
+    page.evaluate(COUNT_SRC_CHANGES)
+    bytes0, frames0 = received[0], app.sensors.frames_rendered
+    with app.state.lock:
+        step0 = app.physics.session.step_index
+    t0 = time.perf_counter()
+    time.sleep(window_s)
+    wall = time.perf_counter() - t0
+    with app.state.lock:
+        step1 = app.physics.session.step_index
+    counts = page.evaluate(READ_COUNTS)
+    bytes1, frames1 = received[0], app.sensors.frames_rendered
     panes = sorted(counts, reverse=True)[:3]
     return {
         "pane_fps": round(min(panes) / wall, 2) if len(panes) == 3 else 0.0,
@@ -106,6 +142,4 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         "rtf": round((step1 - step0) * 1e-3 / wall, 3),
         "sensor_fps": round((frames1 - frames0) / wall, 2),
         "window_s": round(wall, 1),
-        "client": "Chromium (headless, software WebGL) via Playwright",
-        "targets": {"pane_fps": ">= 15", "rtf": ">= 1.0"},
     }

@@ -67,6 +67,8 @@ class EpisodeView:
         for view, (topic, _) in topics.VIEWS.items():
             if topic in self.reader.topics:
                 s = self.reader.seek(topic, t_ns)
+                if s is None:  # before the view's first frame (it comes a few ms in): show it
+                    s = next(iter(self.reader.iter_topic(topic)), None)
                 if isinstance(s, ImageSample):
                     images[view] = s.image
         return images

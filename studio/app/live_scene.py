@@ -1,9 +1,13 @@
 """The live 3D scene: the bench's bodies, the camera frustums and the modelled constraints.
 
-Rebuilt on the sensor thread when the world changes; body poses stream from snapshots.
+Rebuilt on the sensor thread when the world changes; body poses stream from snapshots at
+most `POSE_HZ` times a second (the panes go at the sensor rate): every pose batch makes the
+browser redraw the 3D view, and until it has, the pane updates queued behind it wait too.
 """
 
 from __future__ import annotations
+
+import time
 
 import viser
 
@@ -15,6 +19,7 @@ from studio.sim.scene import World
 from studio.sim.sensors import CameraModel
 
 ROOT = "/world"
+POSE_HZ = 7.5
 
 
 def scenario_primitives(world: World) -> tuple:  # type: ignore[type-arg]
@@ -25,8 +30,10 @@ def scenario_primitives(world: World) -> tuple:  # type: ignore[type-arg]
 
 
 class LiveScene:
-    def __init__(self, server: viser.ViserServer) -> None:
+    def __init__(self, server: viser.ViserServer, *, pose_hz: float = POSE_HZ) -> None:
         self.server = server
+        self.pose_period_s = 1.0 / pose_hz
+        self._posed_at = 0.0
         self.view: SceneView | None = None
         self.constraints: ConstraintSurfaces | None = None
         self._visible = True
@@ -51,5 +58,7 @@ class LiveScene:
         )
 
     def show(self, live: LiveFrame) -> None:
-        if self.view is not None and self._visible:
+        now = time.monotonic()
+        if self.view is not None and self._visible and now - self._posed_at >= self.pose_period_s:
+            self._posed_at = now
             self.view.update(live.snapshot)
