@@ -60,6 +60,9 @@ def register(sub: Any) -> None:
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
     )
     p.add_argument("--docs", type=Path, default=None, help="also write the Markdown report here")
+    p.add_argument(
+        "--report-only", action="store_true", help="run nothing: report the finished trials"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_sweep)
 
@@ -231,10 +234,24 @@ def run_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     resumed = sum(t.key in read_trials(out / TRIALS_FILE) for t in tasks)
     with _bar(args.json) as bar:
-        records = sweep(tasks, out, jobs=args.jobs, on_record=_tasks_bar(bar, "sweep", len(tasks)))
+        records = sweep(
+            tasks,
+            out,
+            jobs=args.jobs,
+            on_record=_tasks_bar(bar, "sweep", len(tasks)),
+            report_only=args.report_only,
+        )
+    if not records:
+        raise StudioError(f"no finished trials of this sweep in {str(out / TRIALS_FILE)!r}")
     meta = {
         "command": _command_line(),
-        "trials_per_cell": _trials_text(args.trials, args.mirror_trials),
+        "trials_per_cell": _trials_text(args.trials, args.mirror_trials)
+        + (
+            f"; reported part-way: {len(tasks) - len(records)} of {len(tasks)} planned trials "
+            "not run (see N per cell)"
+            if len(records) < len(tasks)
+            else ""
+        ),
         "seed": args.seed,
         "runs": "; ".join(describe_run(r) for r in runs),
     }
@@ -247,7 +264,8 @@ def run_sweep(args: argparse.Namespace) -> int:
         "cells": len(doc["cells"]),
         "trials": len(tasks),
         "resumed": resumed,
-        "ran": len(tasks) - resumed,
+        "ran": len(records) - resumed,
+        "missing": len(tasks) - len(records),
     }
     if args.json:
         print(json.dumps(summary))

@@ -257,9 +257,11 @@ def run_sweep(
     *,
     jobs: int = 1,
     on_record: Callable[[dict[str, Any], int, int], None] | None = None,
+    report_only: bool = False,
 ) -> list[dict[str, Any]]:
     """Run the tasks not yet in OUT/trials.jsonl, appending each record as it finishes; returns
-    the records of all `tasks` (resumed and new), in task order."""
+    the records of all `tasks` (resumed and new), in task order. `report_only` runs nothing and
+    returns the finished ones (a long sweep reported part-way: cells then have smaller N)."""
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -270,6 +272,8 @@ def run_sweep(
     path = out / TRIALS_FILE
     done = read_trials(path)
     todo = [t for t in tasks if t.key not in done]
+    if report_only:
+        return [done[t.key] for t in tasks if t.key in done]
     log.info(
         "sweep: %d tasks, %d already done, %d to run", len(tasks), len(tasks) - len(todo), len(todo)
     )

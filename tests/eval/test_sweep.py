@@ -91,6 +91,13 @@ def test_a_sweep_of_two_checkpoints_writes_a_well_formed_report_and_resumes(runs
     assert (again["resumed"], again["ran"]) == (64, 0)
     assert len((tmp_path / TRIALS_FILE).read_text().splitlines()) == 64
 
+    more = [*argv[:6], "3", *argv[7:], "--report-only"]  # N=3 planned, nothing run
+    assert main(more) == 0
+    part = json.loads(capsys.readouterr().out)
+    assert (part["ran"], part["missing"], part["cells"]) == (0, 32, 32)
+    assert "reported part-way: 32 of 96" in (tmp_path / "results.md").read_text()
+    assert len((tmp_path / TRIALS_FILE).read_text().splitlines()) == 64
+
 
 def test_a_killed_sweep_resumes_where_it_stopped_and_workers_run_in_parallel(runs, tmp_path):
     tasks = plan(discover_runs(runs), trials=2, cases=["mirror"], lightings=["normal"], seed=5)
