@@ -45,7 +45,9 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser("eval-sweep", help="the Table I sweep over a folder of runs, and its report")
     p.add_argument(
-        "--runs", required=True, metavar="RUNS_DIR", help="RUNS_DIR/[<scenario>/]<variant>/"
+        "--runs",
+        metavar="RUNS_DIR",
+        help="RUNS_DIR/[<scenario>/]<variant>/ (optional with --oracle)",
     )
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="trials.jsonl + results.*")
     p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
@@ -220,7 +222,11 @@ def run_sweep(args: argparse.Namespace) -> int:
     from studio.eval.sweep import run_sweep as sweep
 
     _check_jobs(args)
-    runs = discover_runs(args.runs) + ([oracle_run()] if args.oracle else [])
+    if args.runs is None and not args.oracle:
+        raise StudioError(
+            "eval-sweep needs --runs RUNS_DIR (or --oracle for the ceiling rows alone)"
+        )
+    runs = (discover_runs(args.runs) if args.runs else []) + ([oracle_run()] if args.oracle else [])
     tasks = plan(
         runs,
         trials=args.trials,

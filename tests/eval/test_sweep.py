@@ -183,3 +183,13 @@ def test_the_report_includes_the_attention_ablation_when_it_was_run(tmp_path):
     assert (cell["wall"], cell["violations"], cell["violation_checks"]) == (1, 1, 4)
     md = (tmp_path / "results.md").read_text()
     assert "## Attention ablation" in md and "| with thermal | 0.500 ± 0.100 | +0.200" in md
+
+
+def test_the_oracle_ceiling_rows_run_without_learned_runs(tmp_path, capsys):
+    argv = ["eval-sweep", "--out", str(tmp_path), "--cases", "mirror", "--lightings", "normal"]
+    assert main([*argv, "--filters", "on", "--trials", "1", "--oracle", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cells"] == 1
+    (cell,) = json.loads((tmp_path / "results.json").read_text())["cells"]
+    assert (cell["variant"], cell["successes"], cell["paper_success_rate"]) == ("oracle", 1, None)
+    assert main(argv) == 2
+    assert "needs --runs RUNS_DIR (or --oracle" in capsys.readouterr().err
