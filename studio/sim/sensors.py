@@ -160,6 +160,8 @@ class SensorRig:
         rgb: np.ndarray,
         depth: np.ndarray,
         segment: bool,
+        *,
+        read_depth: bool = True,
     ) -> None:
         scn = self._scn
         mujoco.mjv_updateScene(
@@ -176,7 +178,7 @@ class SensorRig:
         h, w = depth.shape
         viewport = mujoco.MjrRect(0, 0, w, h)
         mujoco.mjr_render(viewport, scn, self._ctx)
-        mujoco.mjr_readPixels(rgb, depth, viewport, self._ctx)
+        mujoco.mjr_readPixels(rgb, depth if read_depth else None, viewport, self._ctx)
 
     def _linear_depth(self, buf: np.ndarray) -> np.ndarray:
         near, far = np.float32(self._near), np.float32(self._far)
@@ -206,12 +208,23 @@ class SensorRig:
         depth = np.minimum(self._linear_depth(self._rgb_depth), DEPTH_CLIP_M).astype(np.float32)
         return np.flipud(self._rgb_buf).copy(), depth
 
-    def render_thermal_native(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Per-pixel geom ids and depth [m] at the thermal camera's native resolution."""
-        self._render(data, THERMAL_CAMERA.name, self._opt_th, self._th_buf, self._th_depth, True)
-        return self._segment_ids(self._th_buf, THERMAL_CAMERA.name), self._linear_depth(
-            self._th_depth
+    def render_thermal_native(
+        self, data: mujoco.MjData, *, with_depth: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Per-pixel geom ids and (if asked) depth [m] at the thermal camera's native
+        resolution. Reading the depth buffer back costs ~1 ms, so it is skipped when no
+        surface has a temperature field that needs the pixels' world positions."""
+        self._render(
+            data,
+            THERMAL_CAMERA.name,
+            self._opt_th,
+            self._th_buf,
+            self._th_depth,
+            True,
+            read_depth=with_depth,
         )
+        ids = self._segment_ids(self._th_buf, THERMAL_CAMERA.name)
+        return ids, (self._linear_depth(self._th_depth) if with_depth else None)
 
     def _to_view(self, native: np.ndarray, interpolation: int) -> np.ndarray:
         x0, side = self._crop
@@ -221,11 +234,12 @@ class SensorRig:
     def render_thermal(
         self, data: mujoco.MjData, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
-        ids, depth = self.render_thermal_native(data)
+        ids, depth = self.render_thermal_native(data, with_depth=bool(self._field_geoms))
         surface_c, eps = self._geom_c[ids], self._geom_eps[ids]
         for gid, name in self._field_geoms.items():
             mask = ids == gid
             if mask.any():
+                assert depth is not None
                 xy = self._world_points(depth, mask)[:, :2]
                 field_c = self.world.scenario.surface_field_c(xy, name)
                 assert field_c is not None
@@ -306,7 +320,7 @@ class SensorRig:
     def geom_ids(self, data: mujoco.MjData, view: str) -> np.ndarray:
         """(H, W) geom id visible at each pixel of an output view (model.ngeom = background)."""
         if view == "thermal":
-            ids, _ = self.render_thermal_native(data)
+            ids, _ = self.render_thermal_native(data, with_depth=False)
             return self._to_view(ids, cv2.INTER_NEAREST)
         self._render(data, RGBD_CAMERA.name, self._opt_rgb, self._rgb_buf, self._rgb_depth, True)
         return self._segment_ids(self._rgb_buf, RGBD_CAMERA.name)

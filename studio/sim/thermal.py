@@ -85,11 +85,27 @@ def band_radiance_and_slope(
     return lo + (hi - lo) * (x - i), (hi - lo) / np.float32(LUT_STEP_K)
 
 
+@cache
+def _inverse_lut(band_um: tuple[float, float]) -> tuple[np.ndarray, float, float]:
+    """T [degC] on a uniform grid of radiance (B is monotonic), for O(1) inversion."""
+    lut = _band_lut(band_um)
+    L = np.linspace(lut[0], lut[-1], 16384)
+    T = (np.interp(L, lut, LUT_T_K) - ZERO_C_K).astype(np.float32)
+    return T, float(L[0]), float(L[1] - L[0])
+
+
 def brightness_temperature_c(
     radiance: np.ndarray, band_um: tuple[float, float] = (8.0, 14.0)
 ) -> np.ndarray:
-    """B^-1(L) [degC]."""
-    return np.asarray(np.interp(radiance, _band_lut(band_um), LUT_T_K) - ZERO_C_K)
+    """B^-1(L) [degC], linear interpolation in a uniform radiance table."""
+    T, L0, dL = _inverse_lut(band_um)
+    x = np.clip(
+        (np.asarray(radiance, dtype=np.float32) - np.float32(L0)) / np.float32(dL),
+        0,
+        len(T) - 1.001,
+    )
+    i = x.astype(np.int32)
+    return T[i] + (T[i + 1] - T[i]) * (x - i)
 
 
 @cache
