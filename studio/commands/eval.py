@@ -65,6 +65,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--report-only", action="store_true", help="run nothing: report the finished trials"
     )
+    p.add_argument("--note", default="", help="a provenance note printed in the report")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_sweep)
 
@@ -99,7 +100,12 @@ def register(sub: Any) -> None:
 
 
 def _command_line() -> str:
-    return "safenight " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "safenight"
+    """This command as typed, a --note's text shortened (the report prints it on its own)."""
+    argv = list(sys.argv[1:])
+    for i, a in enumerate(argv[:-1]):
+        if a == "--note":
+            argv[i + 1] = "..."
+    return "safenight " + shlex.join(argv) if argv else "safenight"
 
 
 def _trials_text(trials: int | None, mirror_trials: int | None) -> str:
@@ -260,6 +266,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         ),
         "seed": args.seed,
         "runs": "; ".join(describe_run(r) for r in runs),
+        "note": args.note,
     }
     doc = write_report(records, out, meta)
     _write_docs(args.docs, out)
