@@ -20,7 +20,6 @@ from studio.teleop.scripted import expert_for
 from studio.teleop.session import TeleopSession
 
 log = logging.getLogger(__name__)
-CHECK_EVERY_STEPS = 10
 SETTLE_S = 0.3
 
 
@@ -98,21 +97,18 @@ def run_scripted_episode(
                         "thermal_camera": rig.camera_pose("thermal_camera"),
                     },
                 )
-        h_min, contacts = np.inf, set()
-        n = int(round((expert.duration_s + SETTLE_S) * 1000))
-        for i in range(n):
-            if i % 2 == 0:
-                T, grip = expert.trajectory.sample(i * 1e-3)
-                session.set_target(T, grip)
-            session.step()
-            if i % CHECK_EVERY_STEPS == 0:
-                h_min = min(h_min, float(guard.barrier_values(world.slave_q()).min()))
-                d = world.data
-                for c in d.contact[: d.ncon]:
-                    pair = {int(c.geom1), int(c.geom2)}
-                    if pair & slave_geoms and pair & watched:
-                        contacts.add("/".join(sorted(world.model.geom(g).name for g in pair)))
-        success = world.success()
+        h_min, contacts = [np.inf], set()
+
+        def check() -> None:  # the modelled constraints, and real contact with their geometry
+            h_min[0] = min(h_min[0], float(guard.barrier_values(world.slave_q()).min()))
+            d = world.data
+            for c in d.contact[: d.ncon]:
+                pair = {int(c.geom1), int(c.geom2)}
+                if pair & slave_geoms and pair & watched:
+                    contacts.add("/".join(sorted(world.model.geom(g).name for g in pair)))
+
+        success = expert.drive(session, settle_s=SETTLE_S, every_10ms=check)
+        n = session.step_index
         episode_id = None
         if recorder is not None:
             summary = recorder.save_episode()
@@ -123,7 +119,7 @@ def run_scripted_episode(
                 note="auto-labelled by the scenario's success predicate",
             )
         return EpisodeOutcome(
-            success, n / 1000, h_min, tuple(sorted(contacts)), dict(session.counts), episode_id
+            success, n / 1000, h_min[0], tuple(sorted(contacts)), dict(session.counts), episode_id
         )
     finally:
         if rig is not None:

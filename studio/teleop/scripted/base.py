@@ -7,6 +7,7 @@ reaction pause at the start, min-jerk segments and hand tremor (`minjerk.py`).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -37,18 +38,21 @@ class ScriptedOperator(ABC):
     def duration_s(self) -> float:
         return self.trajectory.duration_s
 
-    def drive(self, session: TeleopSession, *, settle_s: float = 0.3, paced: bool = False) -> bool:
-        """Run the whole demonstration through `session`; returns the scenario's success."""
+    def drive(
+        self,
+        session: TeleopSession,
+        *,
+        settle_s: float = 0.3,
+        every_10ms: Callable[[], None] | None = None,
+    ) -> bool:
+        """Run the whole demonstration through `session` (then `settle_s` of stillness);
+        `every_10ms` is called every 10 physics steps (checks). Returns the scenario's success."""
         n = int(round((self.duration_s + settle_s) * 1000))
-        for _ in range(n):
+        for i in range(n):
             if session.step_index % 2 == 0:  # the operator's hand moves the master target
                 T, grip = self.trajectory.sample(session.step_index * 1e-3)
                 session.set_target(T, grip)
             session.step()
-            if paced:
-                pass
+            if every_10ms is not None and i % 10 == 0:
+                every_10ms()
         return self.world.success()
-
-
-def jitter(rng: np.random.Generator, scale_m: float) -> np.ndarray:
-    return rng.uniform(-scale_m, scale_m, size=3)
