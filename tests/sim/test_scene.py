@@ -3,6 +3,8 @@ slave that touches the world, kinematic master that never does."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -87,9 +89,10 @@ def test_gripper_closes_on_a_bottle():
 
 
 def test_visual_meshes_are_converted_into_a_cache_outside_the_repository():
-    root = cache_root()
+    root = cache_root().resolve()
     assert any(root.glob("link0-*/parts.json"))
-    assert "work/main" not in str(root) or ".cache" in str(root)
+    repo = Path(__file__).resolve().parents[2]
+    assert not root.is_relative_to(repo)  # nothing converted lands in (or is committed to) the repo
 
 
 def test_unknown_lighting_is_refused_with_the_choices():
