@@ -79,7 +79,7 @@ def _mujoco_twin(f: SafetyFilter) -> tuple[Any, list[str], list[str]]:
     spec.compiler.degree = False  # joint ranges in radians
     parent = spec.worldbody
     sphere_geoms: list[str] = []
-    centers = robot._c_joint_h[:3].T
+    centers = robot.centers_joint_m
     for j in range(1, 8):
         M = robot.model.jointPlacements[j]
         quat = pin.Quaternion(M.rotation)

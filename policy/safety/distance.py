@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from policy.safety import kernels
 from policy.safety.errors import SafetyConfigError
 from policy.safety.primitives import Box, Cylinder, HalfSpace, Primitive
 
@@ -82,21 +83,13 @@ def cylinder_distance(
     return sd - radii_m[:, None], np.einsum("bij,sbj->sbi", R_base_cyl, g_cyl)
 
 
-def _stack_frames(Ts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """R (K,3,3), t (K,3), and the flat map p_local = c @ R_cat - o_cat, (3, 3K) and (3K,)."""
-    R = np.array([T[:3, :3] for T in Ts]).reshape(-1, 3, 3)
-    t = np.array([T[:3, 3] for T in Ts]).reshape(-1, 3)
-    R_cat = R.transpose(1, 0, 2).reshape(3, -1)  # R_cat[:, 3k + i] = R_k[:, i]
-    o_cat = np.einsum("kj,kji->ki", t, R).reshape(-1)
-    return R, t, R_cat, o_cat
-
-
 class Environment:
-    """The modelled obstacles, compiled for vectorised sphere distances.
+    """The modelled obstacles, packed for the compiled kernels (`kernels`).
 
     Columns (the `P` axis of `distances`) are ordered half-spaces, boxes, cylinders; `names[k]`
-    is the primitive of column k. The hot path is split in two: `distances` for all S x P pairs
-    (a few array operations per kind), `gradients` only for the pairs that become QP rows.
+    is the primitive of column k. The hot path is split in two: `distances` for all S x P pairs,
+    `gradients` only for the pairs that become QP rows. The vectorised functions above are the
+    independent reference the tests check the kernels against.
     """
 
     def __init__(self, primitives: Sequence[Primitive]) -> None:
@@ -114,79 +107,39 @@ class Environment:
             raise SafetyConfigError(f"Primitive names must be unique, got {names}")
         self.names: tuple[str, ...] = tuple(names)
         self.n_halfspaces, self.n_boxes, self.n_cylinders = len(hs), len(boxes), len(cyls)
-        self._N = np.array([h.normal_base for h in hs], dtype=float).reshape(-1, 3)
-        self._off = np.array([h.offset_m for h in hs], dtype=float)
-        self._box_R, self._box_t, self._box_Rcat, self._box_o = _stack_frames([b.T for b in boxes])
-        self._box_he = np.array([b.half_extents_m for b in boxes], dtype=float).reshape(-1, 3)
-        self._box_he_flat = self._box_he.reshape(-1)
-        self._cyl_R, self._cyl_t, self._cyl_Rcat, self._cyl_o = _stack_frames([c.T for c in cyls])
-        self._cyl_r = np.array([c.radius_m for c in cyls], dtype=float)
-        self._cyl_hl = np.array([c.half_length_m for c in cyls], dtype=float)
+        kinds = [kernels.HALFSPACE] * len(hs) + [kernels.BOX] * len(boxes)
+        self.kind = np.array(kinds + [kernels.CYLINDER] * len(cyls), dtype=np.int64)
+        self.geom = np.zeros((len(self.primitives), 16))
+        for k, p in enumerate(self.primitives):
+            if isinstance(p, HalfSpace):
+                self.geom[k, 12:15], self.geom[k, 15] = p.normal_base, p.offset_m
+                continue
+            self.geom[k, 0:9], self.geom[k, 9:12] = p.T[:3, :3].ravel(), p.T[:3, 3]
+            if isinstance(p, Box):
+                self.geom[k, 12:15] = p.half_extents_m
+            else:
+                self.geom[k, 12:14] = p.radius_m, p.half_length_m
 
     def __len__(self) -> int:
         return len(self.primitives)
 
+    def barriers(self, centers_m: np.ndarray, radii_m: np.ndarray, margin_m: float) -> np.ndarray:
+        """h (S * P,) [m], flat over (sphere, primitive): distance - margin (the hot path)."""
+        return kernels.barriers(centers_m, radii_m, self.kind, self.geom, margin_m)
+
     def distances(self, centers_m: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
         """d (S, P) [m]: signed distance of each sphere's surface to each primitive."""
-        S = len(centers_m)
-        parts = []
-        if self.n_halfspaces:
-            parts.append(centers_m @ self._N.T - self._off)
-        if self.n_boxes:
-            qv = (np.abs(centers_m @ self._box_Rcat - self._box_o) - self._box_he_flat).reshape(
-                S, -1, 3
-            )
-            qpos = np.maximum(qv, 0.0)
-            parts.append(np.sqrt((qpos * qpos).sum(-1)) + np.minimum(qv.max(-1), 0.0))
-        if self.n_cylinders:
-            p = (centers_m @ self._cyl_Rcat - self._cyl_o).reshape(S, -1, 3)
-            qr = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2) - self._cyl_r
-            qz = np.abs(p[..., 2]) - self._cyl_hl
-            out = np.sqrt(np.maximum(qr, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2)
-            parts.append(out + np.minimum(np.maximum(qr, qz), 0.0))
-        if not parts:
-            return np.empty((S, 0))
-        d = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-        return d - radii_m[:, None]
+        c = np.ascontiguousarray(centers_m, dtype=float)
+        r = np.ascontiguousarray(radii_m, dtype=float)
+        return self.barriers(c, r, 0.0).reshape(len(c), len(self))
 
     def gradients(self, centers_m: np.ndarray, flat_pairs: np.ndarray) -> np.ndarray:
         """(m, 3) d d / d c of the pairs `flat_pairs` (indices into the flattened (S, P))."""
-        P = len(self.primitives)
-        s, col = np.divmod(flat_pairs, P)
-        H, B = self.n_halfspaces, self.n_boxes
-        if B == 0 and self.n_cylinders == 0:
-            return self._N[col]
-        out = np.empty((len(flat_pairs), 3))
-        is_hs = col < H
-        out[is_hs] = self._N[col[is_hs]]
-        is_box = (col >= H) & (col < H + B)
-        if is_box.any():
-            k = col[is_box] - H
-            out[is_box] = self._box_gradients(centers_m[s[is_box]], k)
-        is_cyl = col >= H + B
-        if is_cyl.any():
-            k = col[is_cyl] - H - B
-            c = centers_m[s[is_cyl]]
-            _, g = cylinder_distance(
-                c, np.zeros(len(c)), self._cyl_R[k], self._cyl_t[k], self._cyl_r[k], self._cyl_hl[k]
-            )
-            out[is_cyl] = np.diagonal(g, axis1=0, axis2=1).T
-        return out
-
-    def _box_gradients(self, c: np.ndarray, k: np.ndarray) -> np.ndarray:
-        R = self._box_R[k]
-        p = (R.transpose(0, 2, 1) @ (c - self._box_t[k])[:, :, None])[:, :, 0]
-        he = self._box_he[k]
-        diff = p - np.clip(p, -he, he)
-        out = np.sqrt((diff * diff).sum(-1))
-        if out.min() > _TINY:  # all centres outside their box: the common case
-            g = diff / out[:, None]
-        else:
-            _, g = _from_local_box_sdf(np.abs(p) - he, _sign(p))
-        return (R @ g[:, :, None])[:, :, 0]
+        c = np.ascontiguousarray(centers_m, dtype=float)
+        return kernels.gradients(c, np.asarray(flat_pairs, dtype=np.int64), self.kind, self.geom)
 
     def evaluate(self, centers_m: np.ndarray, radii_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d (S, P) and all gradients (S, P, 3); the reference path used by tests and tools."""
+        """d (S, P) and all gradients (S, P, 3) (for tests and tools)."""
         d = self.distances(centers_m, radii_m)
         flat = np.arange(d.size)
         return d, self.gradients(centers_m, flat).reshape(*d.shape, 3)

@@ -17,9 +17,11 @@ switches pairs and is not. Only pairs closer than `activation_distance_m` become
 Exact check of every step: the rows are a linearisation, so the step is verified on the true
 geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not (skipped when bounds
 prove it, see `_violations`). A dropped pair that fails is added as a row and the QP re-solved;
-a row broken by the linearisation error makes the step shrink (halving; every row is convex in
-dq and holds at dq = 0) -- reason "backtracked". Hence no step ever ends with a sphere inside
-a primitive, and a sphere already inside never goes deeper.
+a row broken by the curvature of h(q) is tightened by its measured error e = h + A dq - h(q + dq)
+and the QP re-solved (a second-order correction, reason "corrected"; without it the arm halts on
+a curved boundary, since halving a step on a binding row quarters the error but leaves it
+negative); failing that the step shrinks by halving (reason "backtracked"). Hence no step ever
+ends with a sphere inside a primitive, and a sphere already inside never goes deeper.
 
 Fast path: the nominal step dq_nominal = (J^T J + lambda I)^-1 J^T u_vla is the unconstrained
 optimum; when it satisfies every row it *is* the solution and no solver runs (it is returned
@@ -43,13 +45,14 @@ from typing import Any
 import numpy as np
 from scipy.linalg.lapack import dposv
 
+from policy.safety import kernels
 from policy.safety.config import FilterConfig
 from policy.safety.distance import Environment
 from policy.safety.errors import SafetyInputError
 from policy.safety.kinematics import N_JOINTS, PandaKinematics
 from policy.safety.primitives import Primitive
 from policy.safety.qp import QpSolver, QpStatus, make_solver
-from policy.safety.recovery import checked, fallback_step, feasible
+from policy.safety.recovery import checked, fallback_step
 from policy.safety.result import FilterResult, FilterStatus
 from policy.safety.spheres import DEFAULT_SPHERES
 from policy.safety.workcells import workcell
@@ -57,8 +60,12 @@ from policy.safety.workcells import workcell
 logger = logging.getLogger(__name__)
 
 _NO_PAIRS = np.zeros(0, dtype=int)
-_MAX_RESOLVES = 3
+_MAX_RESOLVES = 3  # re-solves that add dropped pairs
+_MAX_CORRECTIONS = 3  # re-solves with second-order corrected rows
+_CORRECTION_GAIN = 1.25  # over-correct a little: the error is measured at the previous dq
+_CORRECTION_FLOOR_M = 1e-9
 _MAX_HALVINGS = 8
+_LIMIT_ROUNDING_RAD = 1e-12
 
 
 class SafetyFilter:
@@ -86,7 +93,8 @@ class SafetyFilter:
         self._solver = solver or make_solver(
             self.config.solver, n=N_JOINTS, max_rows=2 * self.config.max_constraints
         )
-        m = self.config.joint_limit_margin_rad
+        # 1e-12 rad inward: q + (q_min - q) can round to just below q_min.
+        m = self.config.joint_limit_margin_rad + _LIMIT_ROUNDING_RAD
         self._q_min = robot.q_min_rad + m
         self._q_max = robot.q_max_rad - m
         self._radii = robot.spheres.radii_m
@@ -134,8 +142,8 @@ class SafetyFilter:
     def barrier_values(self, q_rad: np.ndarray) -> np.ndarray:
         """h (S, P) [m] of every sphere-primitive pair at q (for checks from outside)."""
         state = self.robot.evaluate(np.asarray(q_rad, dtype=float))
-        d = self._env.distances(state.centers_base_m, self._radii)
-        return d - self.config.margin_m
+        h = self._env.barriers(state.centers_base_m, self._radii, self.config.margin_m)
+        return h.reshape(-1, self._n_prims)
 
     def step(self, q: np.ndarray, u_vla: np.ndarray) -> FilterResult:
         """Filter one command: q (7,) [rad], u_vla (6,) or (7,) with the gripper last."""
@@ -169,20 +177,21 @@ class SafetyFilter:
         ub = np.minimum(np.maximum(self._q_max - q, -step), step)
 
         centers = state.centers_base_m
-        h = (self._env.distances(centers, self._radii) - cfg.margin_m).ravel()
-        active = np.flatnonzero(h < cfg.activation_distance_m)
-        if len(active) > cfg.max_constraints:
-            keep = np.argpartition(h[active], cfg.max_constraints - 1)[: cfg.max_constraints]
-            active = np.sort(active[keep])
+        env, joint = self._env, self.robot.sphere_joint
+        h = env.barriers(centers, self._radii, cfg.margin_m)
+        active = kernels.select_active(h, cfg.activation_distance_m, cfg.max_constraints)
 
         solve_us = 0.0
         dq: np.ndarray | None
-        for _ in range(_MAX_RESOLVES):
+        tighten: np.ndarray | None = None  # second-order corrections of the rows, per pair [m]
+        corrections = 0
+        for _ in range(_MAX_RESOLVES + _MAX_CORRECTIONS):
             status, reason = FilterStatus.SOLVED, ""
-            grad = self._env.gradients(centers, active)
-            A = self.robot.cbf_rows(state, active // self._n_prims, grad)
+            A = kernels.cbf_rows(centers, active, env.kind, env.geom, state.Jv0, state.Jw, joint)
             lower = -cfg.gamma * h[active]
-            if feasible(dq_nom, A, lower, lb, ub):
+            if tighten is not None:
+                lower += tighten[active]
+            if kernels.feasible(dq_nom, A, lower, lb, ub, 0.0):
                 dq = dq_nom
             else:
                 sol = self._solver.solve(H, -g, A, lower, lb, ub)
@@ -198,15 +207,29 @@ class SafetyFilter:
                     why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
                     return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
             proof = (active, A, lower) if status is FilterStatus.SOLVED else None
-            bad = self._violations(q, dq, h, proof)
+            bad, h_new = self._violations(q, dq, h, proof)
             if len(bad) == 0:
                 break
             new = np.setdiff1d(bad, active, assume_unique=True)
             if len(new) and len(active) + len(new) <= self._max_rows:
                 active = np.union1d(active, new)  # a dropped pair matters: add it, re-solve
                 continue
-            # Rows already in the QP, broken by the linearisation error (or no room left for
-            # more): shrink the step. Every row is convex in dq and holds at dq = 0.
+            rows = np.searchsorted(active, bad)
+            rows = rows[(rows < len(active)) & (active[np.minimum(rows, len(active) - 1)] == bad)]
+            if status is FilterStatus.SOLVED and corrections < _MAX_CORRECTIONS and len(rows):
+                # Rows broken by the curvature of h(q): the linear prediction h + A dq overshot
+                # the exact h(q + dq) by e. Ask the next solve for that much more (a second-
+                # order correction, as in SQP): the arm keeps sliding along a curved boundary.
+                pairs = active[rows]
+                assert h_new is not None  # bad pairs were found on the exact geometry
+                e = h[pairs] + A[rows] @ dq - h_new[pairs]
+                if tighten is None:
+                    tighten = np.zeros(len(h))
+                tighten[pairs] += _CORRECTION_GAIN * np.maximum(e, 0.0) + _CORRECTION_FLOOR_M
+                corrections += 1
+                continue
+            # Still broken (or no room left for more rows): shrink the step towards dq = 0,
+            # where every pair holds.
             dq = self._backtrack(q, dq, h)
             if dq is None:
                 return self._stopped(t0, "backtracking_failed", gripper, dq_nom, J, h, active)
@@ -214,6 +237,8 @@ class SafetyFilter:
             break
         else:
             return self._stopped(t0, "too_many_constraints", gripper, dq_nom, J, h, active)
+        if corrections and not reason:
+            reason = "corrected"
         return self._result(
             t0, status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper
         )
@@ -226,31 +251,25 @@ class SafetyFilter:
         dq: np.ndarray,
         h: np.ndarray,
         proof: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    ) -> np.ndarray:
-        """Flat pairs whose exact h at q + dq breaks invariance: h_new < min(h, 0).
-
-        The exact evaluation is skipped when a bound proves there are none: a centre moves at
-        most `lever @ |dq|` and each h is 1-Lipschitz (pairs not in the QP); the position error
-        of the linearisation is at most 1/2 (sum |dq|)^2 max lever and h is convex (a signed
-        distance to a convex set), so a row with predicted slack (A dq - lower) + (1-gamma) h
-        above that error stays positive (`proof` = (active, A, lower) of the primary QP).
-        """
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Flat pairs whose exact h at q + dq breaks invariance, h_new < min(h, 0), and h_new
+        (None when `kernels.invariance_proved` shows, from `proof` = (active, A, lower) of the
+        QP just solved, that there are none without evaluating q + dq)."""
         if proof is not None:
             active, A, lower = proof
-            abs_dq = np.abs(dq)
-            ok = (h.reshape(-1, self._n_prims) > (self._lever @ abs_dq)[:, None]).ravel()
-            if len(active):
-                err = 0.5 * float(abs_dq.sum()) ** 2 * self._lever_max[active // self._n_prims]
-                ok[active] = (A @ dq - lower) + (1.0 - self.config.gamma) * h[active] > err
-            if ok.all():
-                return _NO_PAIRS
+            keep = 1.0 - self.config.gamma
+            lever, lever_max = self._lever, self._lever_max
+            if kernels.invariance_proved(
+                h, self._n_prims, lever, lever_max, dq, active, A, lower, keep
+            ):
+                return _NO_PAIRS, None
         h_new = self.barrier_values(q + dq).ravel()
-        return np.flatnonzero(h_new < np.minimum(h, 0.0))
+        return np.flatnonzero(h_new < np.minimum(h, 0.0)), h_new
 
     def _backtrack(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray | None:
         for _ in range(_MAX_HALVINGS):
             dq = 0.5 * dq
-            if len(self._violations(q, dq, h)) == 0:
+            if len(self._violations(q, dq, h)[0]) == 0:
                 return dq
         return None
 

@@ -11,7 +11,8 @@ vectorised numpy operations, everything the CBF-QP needs:
 For a point c rigidly attached after revolute joint j, its velocity per unit qdot_j is
 `v0_j + w_j x c`, with (v0_j, w_j) the j-th column of pinocchio's world-frame joint Jacobian
 `data.J`. Hence the CBF row of a pair with unit normal n (gradient of the distance w.r.t. c):
-`n^T J_c = n^T Jv0 + (c x n)^T Jw`, masked to the joints before the sphere's link.
+`n^T J_c = n^T Jv0 + (c x n)^T Jw`, masked to the joints before the sphere's link
+(`kernels.cbf_rows`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from policy.safety import kernels
 from policy.safety.errors import SafetyInputError
 from policy.safety.panda import (
     ARM_JOINTS,
@@ -102,8 +104,7 @@ class PandaKinematics:
         if np.any(joint < 1):
             raise SafetyInputError("a collision sphere is attached to the fixed base")
         self.sphere_joint = joint  # (S,) 1..7, the joint whose frame carries sphere i
-        self._c_joint_h = np.hstack((c_joint, np.ones((S, 1)))).T.copy()  # (4, S)
-        self._pick = (joint - 1, np.arange(S))
+        self.centers_joint_m = c_joint  # (S, 3) sphere centres in their joint's frame
         # mask[i, j]: joint j+1 moves sphere i.
         self.ancestor_mask = np.arange(1, N_JOINTS + 1)[None, :] <= joint[:, None]
         # Upper bound on |c_i - p_j| over all q: chain of joint offsets + the sphere's offset.
@@ -122,24 +123,11 @@ class PandaKinematics:
         pin.computeJointJacobians(model, data, q_rad)
         T_base_tcp = pin.updateFramePlacement(model, data, self._tcp_id).homogeneous
         J_tcp = pin.getFrameJacobian(model, data, self._tcp_id, pin.LOCAL_WORLD_ALIGNED)
-        J = data.J
-        oMi = data.oMi
-        T = np.array([oMi[j].homogeneous for j in range(1, N_JOINTS + 1)])  # (7, 4, 4)
-        centers = (T.reshape(4 * N_JOINTS, 4) @ self._c_joint_h).reshape(N_JOINTS, 4, -1)
-        centers = centers[self._pick[0], :3, self._pick[1]]  # (S, 3)
+        J = data.J.copy()  # data.J is a view into pinocchio's workspace, overwritten next call
+        # tolist() converts the placements in one call (indexing oMi costs ~1 us per joint).
+        T = np.array([M.homogeneous for M in data.oMi.tolist()])  # (8, 4, 4), universe first
+        centers = kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
         return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:])
-
-    def cbf_rows(
-        self, state: KinematicState, sphere_idx: np.ndarray, normals_base: np.ndarray
-    ) -> np.ndarray:
-        """(m, 7) gradients d h / d q of pairs (sphere_idx[k], normal n_k = d h / d c)."""
-        c = state.centers_base_m[sphere_idx]
-        n = normals_base
-        c_x_n = np.empty_like(n)
-        c_x_n[:, 0] = c[:, 1] * n[:, 2] - c[:, 2] * n[:, 1]
-        c_x_n[:, 1] = c[:, 2] * n[:, 0] - c[:, 0] * n[:, 2]
-        c_x_n[:, 2] = c[:, 0] * n[:, 1] - c[:, 1] * n[:, 0]
-        return (n @ state.Jv0 + c_x_n @ state.Jw) * self.ancestor_mask[sphere_idx]
 
     def sphere_jacobians(self, state: KinematicState) -> np.ndarray:
         """(S, 3, 7) d c_i / d q in the base frame (used by tests and tools, not the hot path)."""

@@ -17,16 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from policy.safety import kernels
 from policy.safety.config import FilterConfig
 from policy.safety.kinematics import N_JOINTS
 from policy.safety.qp import QpSolution, QpSolver, QpStatus
-
-
-def feasible(
-    dq: np.ndarray, A: np.ndarray, lower: np.ndarray, lb: np.ndarray, ub: np.ndarray
-) -> bool:
-    """dq satisfies the joint bounds and every row A dq >= lower."""
-    return bool(np.all(dq >= lb) and np.all(dq <= ub) and (len(A) == 0 or np.all(A @ dq >= lower)))
 
 
 def checked(
@@ -39,14 +33,10 @@ def checked(
 ) -> np.ndarray | None:
     """A solver's answer clipped to the joint bounds, or None if it is not finite or violates a
     bound or a row by more than `tol`."""
-    if x is None or not np.all(np.isfinite(x)):
+    if x is None or not kernels.feasible(x, A[:0], lower[:0], lb, ub, tol):  # NaN fails too
         return None
-    if np.any(x < lb - tol) or np.any(x > ub + tol):
-        return None
-    x = np.clip(x, lb, ub)
-    if len(A) and np.any(A @ x < lower - tol):
-        return None
-    return x
+    x = np.minimum(np.maximum(x, lb), ub)
+    return x if kernels.feasible(x, A, lower, lb, ub, tol) else None
 
 
 def fallback_step(

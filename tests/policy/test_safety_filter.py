@@ -250,12 +250,9 @@ def test_policy_safety_imports_no_torch_simulator_or_studio():
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known liveness gap (found by hypothesis, mirror seed 51039): in closed loop a step "
-    "ends 'stopped / backtracking_failed' - zero motion, so still safe, but the arm halts where "
-    "it should slide along the constraint; to be fixed in policy/safety/filter.py",
-)
-def test_known_boundary_counterexample_does_not_stop(filters):
+def test_known_boundary_counterexample_slides_instead_of_stopping(filters):
+    """Found by hypothesis (mirror seed 51039): the stick sliding on the table at h ~ 5e-9 with a
+    0.2 rad step; halving alone cannot fix a binding row's curvature error, and the filter used
+    to stop there. The second-order correction keeps it moving."""
     closed_loop = test_closed_loop_never_lets_a_sphere_into_an_obstacle_nor_a_joint_past_its_limit
     closed_loop.hypothesis.inner_test(filters, "mirror", 51039)

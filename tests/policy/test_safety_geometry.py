@@ -10,7 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from policy.safety.distance import Environment
+from policy.safety import kernels
+from policy.safety.distance import (
+    Environment,
+    box_distance,
+    cylinder_distance,
+    halfspace_distance,
+)
 from policy.safety.kinematics import PandaKinematics
 from policy.safety.primitives import Box, Cylinder, HalfSpace, translation
 from policy.safety.sphere_data import CUROBO_SPHERES, OSCBF_SPHERES
@@ -161,3 +167,60 @@ def test_distances_match_brute_force_and_gradients_match_finite_differences(seed
     smooth = d > 1e-4  # outside: the distance to a convex set is C^1
     np.testing.assert_allclose(g[smooth], fd[smooth], atol=1e-5)
     np.testing.assert_allclose(np.linalg.norm(g, axis=-1), 1.0, atol=1e-9)  # 1-Lipschitz
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_compiled_kernels_match_the_vectorised_reference_inside_and_out(seed):
+    """The filter's numba kernels against the numpy formulas of `distance` (sub-gradients too)."""
+    rng = np.random.default_rng(seed)
+    T_box, T_cyl = translation(*rng.uniform(-0.2, 0.2, 3)), translation(*rng.uniform(-0.2, 0.2, 3))
+    T_box[:3, :3], T_cyl[:3, :3] = _rot(rng), _rot(rng)
+    he, rc, hl = rng.uniform(0.05, 0.3, 3), rng.uniform(0.05, 0.2), rng.uniform(0.05, 0.3)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    env = Environment(
+        [HalfSpace("h", tuple(n), 0.1), Box.at("b", T_box, he), Cylinder.at("c", T_cyl, rc, hl)]
+    )
+    centers = rng.uniform(-0.4, 0.4, size=(60, 3))  # many inside the box and the cylinder
+    radii = rng.uniform(0.0, 0.05, 60)
+    d_hs, g_hs = halfspace_distance(centers, radii, n[None], np.array([0.1]))
+    d_box, g_box = box_distance(centers, radii, T_box[None, :3, :3], T_box[None, :3, 3], he[None])
+    d_cyl, g_cyl = cylinder_distance(
+        centers, radii, T_cyl[None, :3, :3], T_cyl[None, :3, 3], np.array([rc]), np.array([hl])
+    )
+    d, g = env.evaluate(centers, radii)
+    assert (d[:, 1] < 0).any() or (d[:, 2] < 0).any()  # the inside branches are exercised
+    np.testing.assert_allclose(d, np.hstack((d_hs, d_box, d_cyl)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g, np.concatenate((g_hs, g_box, g_cyl), axis=1), atol=1e-12)
+    margin = 0.01
+    h = kernels.barriers(centers, radii, env.kind, env.geom, margin)
+    np.testing.assert_allclose(h, (d - margin).ravel(), rtol=0, atol=1e-15)
+
+
+@settings(max_examples=20, deadline=None)
+@given(frac=FRACS, seed=st.integers(0, 2**31 - 1))
+def test_cbf_rows_are_the_chain_rule_of_the_sphere_jacobians(stick, frac, seed):
+    q = _q(stick, frac)
+    state = stick.evaluate(q)
+    rng = np.random.default_rng(seed)
+    box = Box.at("b", translation(*rng.uniform(-0.5, 0.5, 3)), rng.uniform(0.05, 0.2, 3))
+    env = Environment([HalfSpace("t", (0.0, 0.0, 1.0), -0.5), box])
+    pairs = np.sort(rng.choice(len(state.centers_base_m) * 2, size=12, replace=False))
+    A = kernels.cbf_rows(
+        state.centers_base_m, pairs, env.kind, env.geom, state.Jv0, state.Jw, stick.sphere_joint
+    )
+    Jc = stick.sphere_jacobians(state)  # (S, 3, 7)
+    grad = env.gradients(state.centers_base_m, pairs)
+    expected = np.einsum("mi,mij->mj", grad, Jc[pairs // 2])
+    np.testing.assert_allclose(A, expected, rtol=0, atol=1e-12)
+
+
+def test_a_kinematic_state_is_not_changed_by_the_next_evaluation(stick):
+    """The filter evaluates q + dq while it still uses the state at q (pinocchio reuses data.J)."""
+    q = np.asarray(HOME_Q["mirror"])
+    state = stick.evaluate(q)
+    before = [np.array(a) for a in state]
+    stick.evaluate(q + 0.3)
+    for a, b in zip(state, before, strict=True):
+        np.testing.assert_array_equal(a, b)
