@@ -24,7 +24,8 @@ from policy.config import ACTION_DIM, DEPTH, OBS_IMAGE_SIZE, RGB, STATE_DIM, THE
 
 @dataclass(frozen=True)
 class Sample:
-    """One training example. views: {rgb, thermal, depth}: (224, 224, 3) uint8; state: (8,);
+    """One training example. views: {rgb, thermal, depth}: (H, W, 3) uint8 (224 px as observed, or
+    already at the model's image size from the decoded-sample cache); state: (8,);
     actions: (horizon, 7); action_mask: (horizon,) bool, False past the episode's end."""
 
     views: dict[str, np.ndarray]
@@ -247,8 +248,11 @@ class SyntheticEpisodes:
         return LowDim(np.stack(states), actions.reshape(-1, ACTION_DIM))
 
 
-def open_source(data: str, *, horizon: int, seed: int = 0) -> EpisodeSource:
-    """`synthetic` or `synthetic:EPISODES` -> SyntheticEpisodes; a directory -> McapEpisodes."""
+def open_source(
+    data: str, *, horizon: int, seed: int = 0, image_size: int | None = None
+) -> EpisodeSource:
+    """`synthetic` or `synthetic:EPISODES` -> SyntheticEpisodes; a directory -> McapEpisodes
+    (with `image_size`, its views decoded once at that size through the decoded-sample cache)."""
     if data == "synthetic" or data.startswith("synthetic:"):
         count = data.partition(":")[2] or "16"
         if not count.isdigit() or int(count) < 1:
@@ -258,4 +262,4 @@ def open_source(data: str, *, horizon: int, seed: int = 0) -> EpisodeSource:
         raise ValueError(f"data {data!r} is neither a directory nor 'synthetic[:EPISODES]'")
     from policy.data_mcap import McapEpisodes  # deferred: it imports the recorder (mcap)
 
-    return McapEpisodes(data, horizon=horizon)
+    return McapEpisodes(data, horizon=horizon, image_size=image_size)

@@ -45,7 +45,14 @@ def run(args: argparse.Namespace) -> int:
     given = (("steps", args.steps), ("seed", args.seed), ("grad_accum", args.grad_accum))
     overrides = {k: v for k, v in given if v is not None}
     config = preset(args.preset, model=model, **overrides)
-    source = open_source(args.data, horizon=config.model.horizon, seed=config.train.seed)
+    # Recorded views are decoded once per episode at the model's image size (decoded-sample
+    # cache, policy/data_mcap.py), so a training step costs the forward / backward only.
+    source = open_source(
+        args.data,
+        horizon=config.model.horizon,
+        seed=config.train.seed,
+        image_size=config.model.image_size,
+    )
     # The trainer reports on rank 0 only, so under torchrun one process prints.
     train(config, source, args.out, device=args.device, on_event=_print_line)
     return 0

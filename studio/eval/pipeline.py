@@ -96,47 +96,25 @@ def collect(cfg: PipelineConfig, progress: Progress) -> int:
     return todo
 
 
-class DecodedEpisodes:
-    """An episode source that keeps every sample it has decoded: the four variants train on the
-    same samples, and decoding three JPEG views per sample otherwise dominates a CPU step."""
-
-    def __init__(self, source: Any, progress: Progress):
-        self.source, self.horizon, self._progress = source, source.horizon, progress
-        self._samples: dict[int, Any] = {}
-
-    def __len__(self) -> int:
-        return len(self.source)
-
-    def __getitem__(self, index: int) -> Any:
-        if index not in self._samples:
-            self._samples[index] = self.source[index]
-            n = len(self._samples)
-            if n % 50 == 0:
-                self._progress("decoded samples", n, len(self.source), "")
-        return self._samples[index]
-
-    def prompts(self) -> tuple[str, ...]:
-        return tuple(self.source.prompts())
-
-    def low_dim(self) -> Any:
-        return self.source.low_dim()
-
-
 def train_variants(cfg: PipelineConfig, progress: Progress) -> list[Path]:
     """Train (or resume) one run per variant on the collected dataset."""
     from policy.config import preset
     from policy.data import open_source
     from policy.train import train
 
-    runs, sources = [], {}
+    runs: list[Path] = []
+    sources: dict[tuple[int, int], Any] = {}
     for v in cfg.variants:
         overrides = {"steps": cfg.steps} if cfg.steps else {}
         config = preset(cfg.preset, model={"variant": v}, **overrides)
-        h = config.model.horizon
-        if h not in sources:
-            raw = open_source(str(cfg.data_dir), horizon=h, seed=config.train.seed)
-            sources[h] = DecodedEpisodes(raw, progress)
-        source = sources[h]
+        key = (config.model.horizon, config.model.image_size)
+        if key not in sources:  # the four variants share one source: views decoded once
+            progress("decode views", 0, 1, f"{config.model.image_size} px")
+            sources[key] = open_source(
+                str(cfg.data_dir), horizon=key[0], seed=config.train.seed, image_size=key[1]
+            )
+            progress("decode views", 1, 1, f"{len(sources[key])} samples")
+        source = sources[key]
         run_dir = cfg.runs_dir / cfg.scenario / v
         total = config.train.steps
 

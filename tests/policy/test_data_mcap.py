@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from policy.augment import resize_view
 from policy.config import VIEW_KEYS, PolicyError, preset
 from policy.data import EpisodeSource, open_source
 from policy.data_mcap import McapEpisodes
@@ -71,3 +72,36 @@ def test_a_policy_trains_on_recorded_episodes_and_acts(root, tmp_path):
     views = {k: np.zeros((224, 224, 3), np.uint8) for k in VIEW_KEYS}
     action = Policy.load(tmp_path).act({**views, "prompt": sample.prompt, "state": sample.state})
     assert action.shape == (7,)
+
+
+def test_views_decoded_once_at_the_model_size_match_the_lazy_path(root, tmp_path):
+    lazy = McapEpisodes(root, horizon=4)
+    cached = McapEpisodes(root, horizon=4, image_size=16, cache_dir=tmp_path)
+    assert cached.cache_hits == 0 and len(list(tmp_path.glob("*.npz"))) == 2
+    assert len(cached) == len(lazy)
+    for i in (0, 5, len(lazy) - 1):
+        a, b = lazy[i], cached[i]
+        for key in VIEW_KEYS:
+            assert b.views[key].shape == (16, 16, 3)
+            np.testing.assert_array_equal(b.views[key], resize_view(a.views[key], 16))
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.actions, b.actions)
+    again = McapEpisodes(root, horizon=4, image_size=16, cache_dir=tmp_path)
+    assert again.cache_hits == 2
+    np.testing.assert_array_equal(again[3].views["rgb"], cached[3].views["rgb"])
+    # another size is another cache entry, decoded afresh
+    other = McapEpisodes(root, horizon=4, image_size=8, cache_dir=tmp_path)
+    assert other.cache_hits == 0 and len(list(tmp_path.glob("*.npz"))) == 4
+    with pytest.raises(PolicyError, match="image_size must be >= 1"):
+        McapEpisodes(root, horizon=4, image_size=0, cache_dir=tmp_path)
+
+
+def test_a_cache_file_of_other_samples_is_not_used(tmp_path):
+    data, cache = tmp_path / "data", tmp_path / "cache"
+    _record(data, 1, duration_s=0.4)
+    first = McapEpisodes(data, horizon=2, image_size=8, cache_dir=cache)
+    (path,) = cache.glob("*.npz")
+    np.savez(path, views=np.full((1, 3, 8, 8, 3), 7, np.uint8), t_ns=np.zeros(1, np.int64))
+    second = McapEpisodes(data, horizon=2, image_size=8, cache_dir=cache)
+    assert second.cache_hits == 0  # sampled at other times: decoded again
+    np.testing.assert_array_equal(second[0].views["rgb"], first[0].views["rgb"])
