@@ -6,8 +6,15 @@ zero image, never a missing token group):
 
     [rgb patches | thermal patches | depth patches | prompt]   -> ctx.tokens: (B, 3 T + 1, D)
 
-The DiT runs over [state token, horizon action tokens], conditions its norms on the flow time
-(adaLN-Zero) and cross-attends to the context in every block; `velocity(...,
+The DiT runs over [state token, horizon action tokens] and cross-attends to the context in every
+block. Its norms (adaLN-Zero) are conditioned on the flow time and on the prompt:
+
+    c = MLP_t(emb(t)) + W_p p,        p = LayerNorm-Linear(text embedding)   (the prompt token)
+
+so the instruction ("hot" or "cold") modulates every block directly instead of only being one
+key among 3 T + 1 in cross-attention: the choice of bottle is an interaction (an XOR) of the
+prompt with where the thermal view is bright, which a multiplicative gate expresses at once.
+`velocity(...,
 need_weights=True)` returns those cross-attention weights for the attention analysis.
 """
 
@@ -26,10 +33,12 @@ from policy.config import VIEW_KEYS, ModelConfig, PolicyError, view_mask
 
 
 class Context(NamedTuple):
-    """What the DiT conditions on: `tokens: (B, L, D)` vision-language, `state: (B, 1, D)`."""
+    """What the DiT conditions on: `tokens: (B, L, D)` vision-language, `state: (B, 1, D)`,
+    `prompt: (B, D)` the projected prompt token (also the last of `tokens`) for the norms."""
 
     tokens: torch.Tensor
     state: torch.Tensor
+    prompt: torch.Tensor | None = None
 
 
 def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
@@ -119,6 +128,7 @@ class VLAModel(nn.Module):
         self.action_in = nn.Linear(cfg.action_dim, D)
         self.pos = nn.Parameter(torch.randn(1, cfg.horizon + 1, D) * 0.02)
         self.time_mlp = nn.Sequential(nn.Linear(D, D), nn.SiLU(), nn.Linear(D, D))
+        self.prompt_cond = nn.Linear(D, D)  # W_p: the prompt token into the adaLN condition
         self.blocks = nn.ModuleList(
             DiTBlock(D, cfg.dit_heads, cfg.mlp_ratio) for _ in range(cfg.dit_depth)
         )
@@ -155,9 +165,17 @@ class VLAModel(nn.Module):
         pixels = images.float().div(255.0) * self.view_mask
         tokens = self.backbone(pixels.flatten(0, 1))  # (B * 3, T, Dv)
         tokens = tokens.view(B, len(VIEW_KEYS), tokens.shape[1], -1) + self.view_embed
-        vision = self.vision_proj(tokens.flatten(1, 2))  # (B, 3 T, D)
-        prompt = self.text_proj(text.float())[:, None]  # (B, 1, D)
-        return Context(torch.cat([vision, prompt], dim=1), self.state_enc(state.float())[:, None])
+        return self.context(self.vision_proj(tokens.flatten(1, 2)), text, state)
+
+    def context(self, vision: torch.Tensor, text: torch.Tensor, state: torch.Tensor) -> Context:
+        """The context from projected vision tokens `(B, 3 T, D)`, text `(B, text_dim)` and the
+        normalised state `(B, state_dim)`."""
+        prompt = self.text_proj(text.float())  # (B, D)
+        return Context(
+            torch.cat([vision, prompt[:, None]], dim=1),
+            self.state_enc(state.float())[:, None],
+            prompt,
+        )
 
     def velocity(
         self, ctx: Context, x_t: torch.Tensor, t: torch.Tensor, need_weights: bool = False
@@ -166,6 +184,8 @@ class VLAModel(nn.Module):
         cross-attention weights of each block, (B, heads, 1 + horizon, L) each (query 0 is the
         state token)."""
         cond = self.time_mlp(timestep_embedding(t, self.cfg.dit_dim))
+        if ctx.prompt is not None:
+            cond = cond + self.prompt_cond(ctx.prompt)
         x = torch.cat([ctx.state, self.action_in(x_t)], dim=1) + self.pos
         weights: list[torch.Tensor] = []
         for block in self.blocks:

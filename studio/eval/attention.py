@@ -86,8 +86,6 @@ def attention_map(
     share of each token group."""
     import torch
 
-    from policy.model import Context
-
     model, cfg = policy.model, policy.config.model
     images, text, state = policy._inputs(observation)  # the policy's own resize / normalising
     T = model.backbone.num_tokens
@@ -102,10 +100,7 @@ def attention_map(
         z = model.backbone(pixels.flatten(0, 1)).detach().requires_grad_(True)  # (3, T, Dv)
         tokens = z.view(1, images.shape[1], T, -1) + model.view_embed
         vision = model.vision_proj(tokens.flatten(1, 2))
-        ctx = Context(
-            torch.cat([vision, model.text_proj(text.float())[:, None]], dim=1),
-            model.state_enc(state.float())[:, None],
-        )
+        ctx = model.context(vision, text, state)
         weights: list[torch.Tensor] = []
 
         def velocity(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

@@ -138,3 +138,19 @@ def test_tiny_model_overfits_a_handful_of_episodes():
         opt.step()
     after = eval_loss()
     assert after < before / 10, (before, after)
+
+
+def test_the_prompt_conditions_the_dit_norms_not_only_cross_attention():
+    model = _model()
+    with torch.no_grad():  # leave adaLN-Zero's identity start, as training does
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    images, text, state = _inputs()
+    ctx = model.encode(images, text, state)
+    assert ctx.prompt is not None and torch.equal(ctx.prompt, ctx.tokens[:, -1])
+    x, t = torch.randn(2, TINY.horizon, 7), torch.rand(2)
+    other = model.encode(images, torch.randn_like(text), state).prompt
+    v, _ = model.velocity(ctx, x, t)
+    v_other, _ = model.velocity(ctx._replace(prompt=other), x, t)  # same cross-attention keys
+    v_none, _ = model.velocity(ctx._replace(prompt=None), x, t)
+    assert not torch.allclose(v, v_other, atol=1e-4) and not torch.allclose(v, v_none, atol=1e-4)
