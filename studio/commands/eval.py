@@ -198,6 +198,12 @@ def run_eval(args: argparse.Namespace) -> int:
             f"{cell.trials} ({100 * cell.success_rate:.0f}%, Wilson 95% {100 * lo:.0f}-"
             f"{100 * hi:.0f}%), wrong target {cell.wrong_target}, violations {cell.violations}, "
             f"interventions {cell.interventions}"
+            + (
+                f", reached the prompted / other bottle first {cell.chose_prompted} / "
+                f"{cell.chose_other}"
+                if cell.chose_prompted is not None
+                else ""
+            )
         )
     return 0
 

@@ -3,7 +3,9 @@
 Cases (rows of Table I):
     hot_cold    closed loop in the evaluation layouts `opaque_distractor` / `transparent_distractor`
                 (the heated upright obstacle never seen in training), alternating by seed;
-                success = the prompted bottle lifted; wrong_target = the other bottle lifted.
+                success = the prompted bottle lifted; wrong_target = the other bottle lifted;
+                chosen = the bottle the gripper went for (`bottle_reached`), a separate
+                metric of the choice alone, scored whether or not the grasp then succeeds.
     buried      closed loop; success = the target unearthed (the paper's softened criterion).
     single_box  Scenario III 1-step open loop on the single real box (3a, Single Box Success).
     mirror      Scenario III 1-step open loop on the near real box + mirror (3b, Mirror Rejection).
@@ -55,6 +57,11 @@ PATH_STEPS = 10
 WALL = wc.mirror_wall().name
 ORACLE_CHUNK = 16  # the policy's horizon: 1.6 s at 10 Hz
 HOT_COLD_EVAL_VARIANTS = ("opaque_distractor", "transparent_distractor")
+# Hot/cold choice: the first bottle whose axis the TCP comes within CHOICE_RADIUS_M of
+# (horizontally) while no higher than CHOICE_HEIGHT_M above the bottle's top.
+CHOICE_RADIUS_M = 0.05
+CHOICE_HEIGHT_M = 0.10
+PROMPTED, OTHER = "prompted", "other"  # TrialResult.chosen (None: neither bottle reached)
 
 # Outcome labels of a trial.
 SUCCESS, WRONG_TARGET, DECEIVED, WALL_HIT, DIRECTION_ERROR, TIMEOUT = (
@@ -114,6 +121,7 @@ class TrialResult:
     label: str | None = None  # Scenario III: the template the displacement was classified as
     first_action_label: str | None = None  # the same classification of the first action alone
     displacement_m: tuple[float, float, float] | None = None
+    chosen: str | None = None  # hot/cold: PROMPTED or OTHER bottle reached first, None: neither
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -313,6 +321,28 @@ def wrong_bottle_lifted(world: World) -> bool:
     return bool(z > wc.TABLE_TOP_Z_M + BOTTLE_HALF_HEIGHT_M + LIFT_SUCCESS_M)
 
 
+def reached_bottle(tip_m: np.ndarray, bottles_xy: Mapping[str, np.ndarray]) -> str | None:
+    """The key of the bottle whose axis (xy [m]) the TCP at `tip_m` (3,) is at: horizontally
+    within CHOICE_RADIUS_M and at most CHOICE_HEIGHT_M above a standing bottle's top; else None."""
+    top_z = wc.TABLE_TOP_Z_M + 2 * BOTTLE_HALF_HEIGHT_M
+    if not tip_m[2] < top_z + CHOICE_HEIGHT_M:
+        return None
+    for key, xy in bottles_xy.items():
+        if float(np.hypot(*(np.asarray(tip_m[:2]) - np.asarray(xy)))) < CHOICE_RADIUS_M:
+            return key
+    return None
+
+
+def bottle_reached(world: World) -> str | None:
+    """Hot/cold: PROMPTED or OTHER if the TCP is at that bottle now (`reached_bottle`)."""
+    s = world.scenario
+    if not isinstance(s, HotCold):
+        return None
+    other = "cold_bottle" if s.target == "hot_bottle" else "hot_bottle"
+    xy = {PROMPTED: world.data.body(s.target).xpos[:2], OTHER: world.data.body(other).xpos[:2]}
+    return reached_bottle(_tip(world), xy)
+
+
 def closed_loop_outcome(world: World, *, wrong_lifted: bool) -> str:
     """The scenario's own predicate first; then the wrong-target mode; else a timeout."""
     if world.success():
@@ -326,9 +356,12 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
     )
     _bind(policy, r.world)
     wrong = [False]
+    chosen: list[str | None] = [None]
 
     def watch(_step: Any) -> None:
         wrong[0] |= wrong_bottle_lifted(r.world)
+        if chosen[0] is None:
+            chosen[0] = bottle_reached(r.world)
 
     out = r.run(on_step=watch)
     outcome = closed_loop_outcome(r.world, wrong_lifted=wrong[0])
@@ -342,6 +375,7 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
         duration_s=out.duration_s,
         prompt=r.world.scenario.prompt,
         layout=r.world.scenario.variant,
+        chosen=chosen[0],
     )
 
 

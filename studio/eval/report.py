@@ -6,6 +6,15 @@ other bottle lifted; Scenario III: the other real box's template, or the mirror 
 `deceived` is also counted on its own); violations = trials with any constraint violation;
 interventions = trials in which the filter changed the action (with the per-tick / per-check
 totals alongside). Buried has one target: its wrong_target is null.
+
+Hot/cold also gets the choice, a separate metric from success: chose_prompted / chose_other =
+trials whose gripper reached the prompted / the other bottle first (`protocol.bottle_reached`),
+whether or not the grasp then succeeded; the rest reached neither. Among the trials that reached
+a bottle, a policy blind to which bottle is hot picks the prompted one half the time:
+
+    choice accuracy = chose_prompted / (chose_prompted + chose_other),   chance = 0.5
+
+reported with its Wilson 95 % interval.
 """
 
 from __future__ import annotations
@@ -19,7 +28,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from studio.eval.protocol import CASES, DECEIVED, LIGHTINGS, WALL_HIT, WRONG_TARGET
+from studio.eval.protocol import (
+    CASES,
+    DECEIVED,
+    LIGHTINGS,
+    OTHER,
+    PROMPTED,
+    WALL_HIT,
+    WRONG_TARGET,
+)
 from studio.eval.stats import wilson
 from studio.eval.sweep import ORACLE, VARIANTS
 
@@ -69,10 +86,20 @@ class Cell:
     violation_checks: int
     intervention_ticks: int
     paper_success_rate: float | None
+    chose_prompted: int | None = None  # hot/cold: the gripper reached the prompted bottle first
+    chose_other: int | None = None  # ... the other bottle first
 
     @property
     def scenario(self) -> str:
         return CASES[self.case]
+
+    @property
+    def choice_accuracy(self) -> tuple[int, int, tuple[float, float]] | None:
+        """(chose_prompted, trials that reached a bottle, Wilson 95 %), hot/cold only."""
+        if self.chose_prompted is None or self.chose_other is None:
+            return None
+        n = self.chose_prompted + self.chose_other
+        return self.chose_prompted, n, wilson(self.chose_prompted, n)
 
 
 def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
@@ -95,6 +122,7 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
         n, k = len(rs), sum(bool(r["success"]) for r in rs)
         mirror = CASES[case] == "mirror"
         outcome = [r["outcome"] for r in rs]
+        choice = [r.get("chosen") for r in rs]
         wrong = None
         if case != "buried":
             wrong = sum(o in (WRONG_TARGET, DECEIVED) for o in outcome)
@@ -116,6 +144,8 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 violation_checks=sum(int(r["violations"]) for r in rs),
                 intervention_ticks=sum(int(r["interventions"]) for r in rs),
                 paper_success_rate=paper_rate(case, lighting, filter_, variant),
+                chose_prompted=choice.count(PROMPTED) if case == "hot_cold" else None,
+                chose_other=choice.count(OTHER) if case == "hot_cold" else None,
             )
         )
     return cells
@@ -124,6 +154,9 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
 def cell_dict(cell: Cell) -> dict[str, Any]:
     d = asdict(cell)
     d["scenario"] = cell.scenario
+    acc = cell.choice_accuracy
+    d["choice_accuracy"] = None if acc is None or not acc[1] else round(acc[0] / acc[1], 4)
+    d["choice_wilson_95"] = None if acc is None else [round(x, 4) for x in acc[2]]
     d["wilson_95"] = [round(x, 4) for x in cell.wilson_95]
     d["success_rate"] = round(cell.success_rate, 4)
     return d
@@ -176,6 +209,35 @@ def _detail_table(cells: list[Cell]) -> list[str]:
             f"{c.interventions} / {c.intervention_ticks} |"
         )
     return lines
+
+
+def _choice_section(cells: list[Cell]) -> list[str]:
+    """Hot/cold: which bottle the gripper went for, a metric of the choice alone."""
+    rows = [c for c in cells if c.choice_accuracy is not None]
+    if not rows:
+        return []
+    lines = [
+        "## Hot/cold: which bottle the policy went for (the choice, not the grasp)",
+        "",
+        "The gripper's first bottle reached (within 5 cm of its axis, at most 10 cm above its "
+        "top; `studio/eval/protocol.py`), whether or not the grasp then succeeded. Choice "
+        "accuracy = prompted / (prompted + other); a policy blind to which bottle is hot scores "
+        "50 % on it.",
+        "",
+        "| lighting | filter | variant | N | reached prompted | reached other | neither "
+        "| choice accuracy | Wilson 95 % |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in rows:
+        k, n, (lo, hi) = c.choice_accuracy  # type: ignore[misc]
+        acc = f"{k}/{n} ({100 * k / n:.0f}%)" if n else "–"
+        ci = f"{100 * lo:.0f}–{100 * hi:.0f}%" if n else "–"
+        neither = c.trials - n
+        lines.append(
+            f"| {c.lighting} | {c.filter} | {c.variant} | {c.trials} | {c.chose_prompted} | "
+            f"{c.chose_other} | {neither} | {acc} | {ci} |"
+        )
+    return [*lines, ""]
 
 
 def machine() -> str:
@@ -253,6 +315,7 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         "",
         *_detail_table(cells),
         "",
+        *_choice_section(cells),
         *_attention_section(meta.get("attention")),
         "## How to read this",
         "",

@@ -155,3 +155,15 @@ def test_wilson_intervals():
     assert wilson(0, 0) == (0.0, 1.0)
     with pytest.raises(ValueError, match="within 0..3"):
         wilson(4, 3)
+
+
+def test_the_hot_cold_choice_is_the_bottle_the_gripper_is_at():
+    top = wc.TABLE_TOP_Z_M + 2 * P.BOTTLE_HALF_HEIGHT_M
+    bottles = {P.PROMPTED: np.array([0.5, 0.13]), P.OTHER: np.array([0.5, -0.13])}
+    assert P.reached_bottle(np.array([0.51, 0.12, top + 0.03]), bottles) == P.PROMPTED
+    assert P.reached_bottle(np.array([0.49, -0.15, top - 0.05]), bottles) == P.OTHER
+    assert P.reached_bottle(np.array([0.5, 0.13, top + 0.2]), bottles) is None  # too high
+    assert P.reached_bottle(np.array([0.5, 0.0, top]), bottles) is None  # between them
+    world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
+    assert P.bottle_reached(world) is None  # the home pose is at neither bottle
+    assert P.bottle_reached(World(WorldConfig("buried", seed=2))) is None

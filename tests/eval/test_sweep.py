@@ -193,3 +193,21 @@ def test_the_oracle_ceiling_rows_run_without_learned_runs(tmp_path, capsys):
     assert (cell["variant"], cell["successes"], cell["paper_success_rate"]) == ("oracle", 1, None)
     assert main(argv) == 2
     assert "needs --runs RUNS_DIR (or --oracle" in capsys.readouterr().err
+
+
+def test_the_report_counts_which_hot_cold_bottle_was_chosen(tmp_path):
+    from studio.eval.report import write_report
+
+    base = {"case": "hot_cold", "lighting": "normal", "filter": "on", "variant": "rgbt"}
+    base |= {"success": False, "outcome": "timeout", "violations": 0, "interventions": 0}
+    chosen = ["prompted", "prompted", "prompted", "other", None]
+    doc = write_report([{**base, "chosen": c} for c in chosen], tmp_path, {"command": "test"})
+    (cell,) = doc["cells"]
+    assert (cell["chose_prompted"], cell["chose_other"], cell["choice_accuracy"]) == (3, 1, 0.75)
+    lo, hi = cell["choice_wilson_95"]
+    assert 0.0 < lo < 0.75 < hi <= 1.0
+    md = (tmp_path / "results.md").read_text()
+    assert "| normal | on | rgbt | 5 | 3 | 1 | 1 | 3/4 (75%) |" in md
+    # records of an older sweep (no `chosen`) count as neither bottle reached
+    doc = write_report([base], tmp_path, {"command": "test"})
+    assert doc["cells"][0]["chose_prompted"] == 0 and doc["cells"][0]["choice_accuracy"] is None
