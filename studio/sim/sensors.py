@@ -22,7 +22,7 @@ import numpy as np
 
 from studio.sim import groups
 from studio.sim.scene import RGBD_CAMERA, THERMAL_CAMERA, World
-from studio.sim.thermal import ThermalCameraConfig, form_thermal_image
+from studio.sim.thermal import ThermalCameraConfig, image_from_radiance, scene_radiance
 
 DEPTH_CLIP_M = 5.0
 ROBOT_SURFACE_C_ABOVE_AMBIENT = 3.0  # motors and electronics keep the links a little warm
@@ -150,6 +150,11 @@ class SensorRig:
             self._geom_c[gid], self._geom_eps[gid] = surface.temperature_c, surface.emissivity
             if scenario.surface_field_c(np.zeros((1, 2)), name) is not None:
                 self._field_geoms[gid] = name
+        # Radiance and its slope per geom (surfaces of one temperature); field pixels are
+        # computed per pixel in `render_thermal`.
+        self._geom_L, self._geom_dB = scene_radiance(
+            self._geom_c, self._geom_eps, ambient_c=amb, band_um=self.config.thermal.band_um
+        )
 
     # --- rendering ------------------------------------------------------------------------------
     def _render(
@@ -186,8 +191,6 @@ class SensorRig:
 
     def _segment_ids(self, seg_rgb: np.ndarray, camera: str) -> np.ndarray:
         """(H, W) geom id per pixel (model.ngeom for background), image rows top-down."""
-        seg = seg_rgb.astype(np.int32)
-        seg = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)
         scn = self._scn
         lut = self._seg_lut.get((camera, scn.ngeom))
         last = scn.geoms[scn.ngeom - 1] if scn.ngeom else None
@@ -200,6 +203,10 @@ class SensorRig:
                 if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.segid >= 0:
                     lut[g.segid + 1] = g.objid
             self._seg_lut[(camera, scn.ngeom)] = lut
+        if scn.ngeom < 255:  # ids 1..ngeom fit the red byte (IDCOLOR: r | g << 8 | b << 16)
+            return np.flipud(lut[np.minimum(seg_rgb[..., 0], scn.ngeom)])
+        seg = seg_rgb.astype(np.int32)
+        seg = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)
         return np.flipud(lut[np.clip(seg, 0, scn.ngeom)])
 
     def render_rgbd(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -235,7 +242,8 @@ class SensorRig:
         self, data: mujoco.MjData, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
         ids, depth = self.render_thermal_native(data, with_depth=bool(self._field_geoms))
-        surface_c, eps = self._geom_c[ids], self._geom_eps[ids]
+        L, dB = self._geom_L[ids], self._geom_dB[ids]
+        amb = self.world.scenario.ambient_c
         for gid, name in self._field_geoms.items():
             mask = ids == gid
             if mask.any():
@@ -243,16 +251,23 @@ class SensorRig:
                 xy = self._world_points(depth, mask)[:, :2]
                 field_c = self.world.scenario.surface_field_c(xy, name)
                 assert field_c is not None
-                surface_c[mask] = field_c
-        img = form_thermal_image(
-            surface_c,
-            eps,
-            ambient_c=self.world.scenario.ambient_c,
+                eps = np.full(len(field_c), self._geom_eps[gid], np.float32)
+                L[mask], dB[mask] = scene_radiance(
+                    field_c, eps, ambient_c=amb, band_um=self.config.thermal.band_um
+                )
+        x0, side = self._crop
+        img = image_from_radiance(
+            L,
+            dB,
+            ambient_c=amb,
             config=self.config.thermal,
             rng=rng,
+            crop=(slice(None), slice(x0, x0 + side)),
         )
-        return self._to_view(img.rgb, cv2.INTER_LINEAR), self._to_view(
-            img.temperature_c, cv2.INTER_LINEAR
+        size = (self.config.image_size,) * 2
+        return (
+            cv2.resize(img.rgb, size, interpolation=cv2.INTER_LINEAR),
+            cv2.resize(img.temperature_c, size, interpolation=cv2.INTER_LINEAR),
         )
 
     def _world_points(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:

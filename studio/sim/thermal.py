@@ -144,6 +144,16 @@ class ThermalImage:
     temperature_c: np.ndarray  # (H, W) float32, the camera's raw reading
 
 
+def scene_radiance(
+    surface_c: np.ndarray, emissivity: np.ndarray, *, ambient_c: float, band_um: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """L = eps B(T_s) + (1 - eps) B(T_amb) and dB/dT(T_s) per pixel (float32)."""
+    B_amb = np.float32(band_radiance(float(ambient_c), band_um))
+    B_s, dB_dT = band_radiance_and_slope(surface_c, band_um)
+    eps = np.asarray(emissivity, dtype=np.float32)
+    return (eps * B_s + (np.float32(1.0) - eps) * B_amb).astype(np.float32), dB_dT
+
+
 def form_thermal_image(
     surface_c: np.ndarray,
     emissivity: np.ndarray,
@@ -153,16 +163,41 @@ def form_thermal_image(
     rng: np.random.Generator,
 ) -> ThermalImage:
     """The native-resolution LWIR frame from per-pixel surface temperature and emissivity."""
+    L, dB_dT = scene_radiance(surface_c, emissivity, ambient_c=ambient_c, band_um=config.band_um)
+    return image_from_radiance(L, dB_dT, ambient_c=ambient_c, config=config, rng=rng)
+
+
+def image_from_radiance(
+    L: np.ndarray,
+    dB_dT: np.ndarray,
+    *,
+    ambient_c: float,
+    config: ThermalCameraConfig,
+    rng: np.random.Generator,
+    crop: tuple[slice, slice] | None = None,
+) -> ThermalImage:
+    """The LWIR frame from the scene radiance L (H, W) and dB/dT: blur, noise, reading, gain.
+
+    The whole native frame is blurred, made noisy and sets the automatic gain (as the camera
+    does); `crop` (rows, cols) limits the returned reading and colours to the part of the frame
+    that is kept, which saves the per-pixel inversion and palette of the rest.
+    """
     band = config.band_um
     B_amb = float(band_radiance(float(ambient_c), band))
-    B_s, dB_dT = band_radiance_and_slope(surface_c, band)
-    L = emissivity * B_s + (1.0 - emissivity) * np.float32(B_amb)
-    L = cv2.GaussianBlur(L.astype(np.float32), (0, 0), config.psf_sigma_px)
-    L += rng.standard_normal(L.shape, dtype=np.float32) * (np.float32(config.netd_k) * dB_dT)
+    noise = rng.standard_normal(L.shape, dtype=np.float32) * (np.float32(config.netd_k) * dB_dT)
+    L = cv2.GaussianBlur(np.asarray(L, dtype=np.float32), (0, 0), config.psf_sigma_px) + noise
+    lo, hi = np.percentile(L[::2, ::2], config.gain_percentiles)  # AGC histogram on a subsample
+    if crop is not None:
+        L = L[crop]
     eps_c = config.camera_emissivity
     t_app = brightness_temperature_c((L - (1 - eps_c) * B_amb) / eps_c, band).astype(np.float32)
-    lo, hi = np.percentile(L[::2, ::2], config.gain_percentiles)  # AGC histogram on a subsample
     span = max(float(hi - lo), 1e-6)
     idx = np.clip((L - lo) * np.float32(255.0 / span), 0, 255).astype(np.uint8)
-    rgb = cv2.applyColorMap(idx, palette_lut(config.palette)[:, None, ::-1].copy())[..., ::-1]
+    rgb = cv2.applyColorMap(idx, _cv_palette(config.palette))[..., ::-1]
     return ThermalImage(np.ascontiguousarray(rgb), t_app)
+
+
+@cache
+def _cv_palette(name: str) -> np.ndarray:
+    """`palette_lut` as OpenCV's applyColorMap wants it: (256, 1, 3) BGR."""
+    return palette_lut(name)[:, None, ::-1].copy()
