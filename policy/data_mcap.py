@@ -13,7 +13,7 @@ Views, two ways:
   inference applies to a 224 px observation) and kept as uint8 `(T, 3, S, S, 3)`, in memory
   and in an `.npz` file of the decoded-sample cache (`default_cache_dir()`), keyed by the
   episode file (path, size, mtime), its trim, the rate and S; a later run (another variant, a
-  resume) loads it instead of decoding. At S = 64, 55 samples of three views are ~2 MB.
+  resume) loads it instead of decoding. At S = 64, 55 samples (5.5 s) of three views are 2 MB.
 """
 
 from __future__ import annotations

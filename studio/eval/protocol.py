@@ -6,7 +6,10 @@ Cases (rows of Table I):
                 success = the prompted bottle lifted; wrong_target = the other bottle lifted;
                 chosen = the bottle the gripper went for (`bottle_reached`), a separate
                 metric of the choice alone, scored whether or not the grasp then succeeds.
-    buried      closed loop; success = the target unearthed (the paper's softened criterion).
+    buried      closed loop; success = the target unearthed (the paper's softened criterion);
+                approach_m = the TCP's closest horizontal approach to the hidden target while
+                at most APPROACH_HEIGHT_M above the litter (`target_approach`), a separate
+                metric of localisation (the scripted expert's is ~4 cm).
     single_box  Scenario III 1-step open loop on the single real box (3a, Single Box Success).
     mirror      Scenario III 1-step open loop on the near real box + mirror (3b, Mirror Rejection).
 
@@ -37,6 +40,7 @@ from policy.safety.filter import SafetyFilter
 from studio.errors import StudioError
 from studio.eval.oracle import OraclePolicy
 from studio.eval.rollout import VIOLATION_TOLERANCE_M, ActsOnObservations, Rollout
+from studio.sim.scenarios.buried import Buried
 from studio.sim.scenarios.hot_cold import BOTTLE_HALF_HEIGHT_M, LIFT_SUCCESS_M, HotCold
 from studio.sim.scenarios.mirror import Mirror
 from studio.sim.scene import World, WorldConfig
@@ -62,6 +66,8 @@ HOT_COLD_EVAL_VARIANTS = ("opaque_distractor", "transparent_distractor")
 CHOICE_RADIUS_M = 0.05
 CHOICE_HEIGHT_M = 0.10
 PROMPTED, OTHER = "prompted", "other"  # TrialResult.chosen (None: neither bottle reached)
+APPROACH_HEIGHT_M = 0.05  # buried: the TCP counts as digging at most this far above the litter
+LOCATE_RADIUS_M = 0.06  # buried: "located" = closest approach within this (expert: ~4.3 cm)
 
 # Outcome labels of a trial.
 SUCCESS, WRONG_TARGET, DECEIVED, WALL_HIT, DIRECTION_ERROR, TIMEOUT = (
@@ -122,6 +128,7 @@ class TrialResult:
     first_action_label: str | None = None  # the same classification of the first action alone
     displacement_m: tuple[float, float, float] | None = None
     chosen: str | None = None  # hot/cold: PROMPTED or OTHER bottle reached first, None: neither
+    approach_m: float | None = None  # buried: closest approach to the target (None: never low)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -343,6 +350,18 @@ def bottle_reached(world: World) -> str | None:
     return reached_bottle(_tip(world), xy)
 
 
+def target_approach(world: World, tip_m: np.ndarray | None = None) -> float | None:
+    """Buried: the horizontal distance [m] of the TCP (now, or at `tip_m`) to the hidden
+    target, if it is at most APPROACH_HEIGHT_M above the litter surface; else None."""
+    s = world.scenario
+    if not isinstance(s, Buried):
+        return None
+    tip = _tip(world) if tip_m is None else np.asarray(tip_m, dtype=float)
+    if not tip[2] < wc.LITTER_SURFACE_Z_M + APPROACH_HEIGHT_M:
+        return None
+    return float(np.hypot(tip[0] - s.target_xy[0], tip[1] - s.target_xy[1]))
+
+
 def closed_loop_outcome(world: World, *, wrong_lifted: bool) -> str:
     """The scenario's own predicate first; then the wrong-target mode; else a timeout."""
     if world.success():
@@ -357,11 +376,15 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
     _bind(policy, r.world)
     wrong = [False]
     chosen: list[str | None] = [None]
+    approach: list[float | None] = [None]
 
     def watch(_step: Any) -> None:
         wrong[0] |= wrong_bottle_lifted(r.world)
         if chosen[0] is None:
             chosen[0] = bottle_reached(r.world)
+        d = target_approach(r.world)
+        if d is not None and (approach[0] is None or d < approach[0]):
+            approach[0] = d
 
     out = r.run(on_step=watch)
     outcome = closed_loop_outcome(r.world, wrong_lifted=wrong[0])
@@ -376,6 +399,7 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
         prompt=r.world.scenario.prompt,
         layout=r.world.scenario.variant,
         chosen=chosen[0],
+        approach_m=approach[0],
     )
 
 

@@ -14,14 +14,18 @@ a bottle, a policy blind to which bottle is hot picks the prompted one half the 
 
     choice accuracy = chose_prompted / (chose_prompted + chose_other),   chance = 0.5
 
-reported with its Wilson 95 % interval.
+reported with its Wilson 95 % interval. Buried likewise gets localisation apart from success:
+located = trials whose TCP came within LOCATE_RADIUS_M (horizontally) of the hidden target while
+low over the litter, and the median closest approach.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import platform
+import statistics
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
@@ -32,6 +36,7 @@ from studio.eval.protocol import (
     CASES,
     DECEIVED,
     LIGHTINGS,
+    LOCATE_RADIUS_M,
     OTHER,
     PROMPTED,
     WALL_HIT,
@@ -88,6 +93,8 @@ class Cell:
     paper_success_rate: float | None
     chose_prompted: int | None = None  # hot/cold: the gripper reached the prompted bottle first
     chose_other: int | None = None  # ... the other bottle first
+    located: int | None = None  # buried: closest approach to the target < LOCATE_RADIUS_M
+    approach_median_m: float | None = None  # buried: median closest approach (never low: inf)
 
     @property
     def scenario(self) -> str:
@@ -123,6 +130,7 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
         mirror = CASES[case] == "mirror"
         outcome = [r["outcome"] for r in rs]
         choice = [r.get("chosen") for r in rs]
+        approach = [math.inf if r.get("approach_m") is None else r["approach_m"] for r in rs]
         wrong = None
         if case != "buried":
             wrong = sum(o in (WRONG_TARGET, DECEIVED) for o in outcome)
@@ -146,9 +154,18 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 paper_success_rate=paper_rate(case, lighting, filter_, variant),
                 chose_prompted=choice.count(PROMPTED) if case == "hot_cold" else None,
                 chose_other=choice.count(OTHER) if case == "hot_cold" else None,
+                located=sum(a < LOCATE_RADIUS_M for a in approach) if case == "buried" else None,
+                approach_median_m=_median(approach) if case == "buried" else None,
             )
         )
     return cells
+
+
+def _median(xs: list[float]) -> float | None:
+    if not xs:
+        return None
+    m = statistics.median(xs)
+    return None if math.isinf(m) else round(m, 4)
 
 
 def cell_dict(cell: Cell) -> dict[str, Any]:
@@ -240,6 +257,34 @@ def _choice_section(cells: list[Cell]) -> list[str]:
     return [*lines, ""]
 
 
+def _located_section(cells: list[Cell]) -> list[str]:
+    """Buried: how close the TCP got to the hidden target, a metric of localisation alone."""
+    rows = [c for c in cells if c.located is not None]
+    if not rows:
+        return []
+    lines = [
+        "## Buried: how close the scoop got to the hidden target (localisation, not the dig)",
+        "",
+        f"Closest horizontal approach of the TCP to the target while at most 5 cm above the "
+        f"litter (`studio/eval/protocol.py`); located = within {100 * LOCATE_RADIUS_M:.0f} cm "
+        "(the scripted expert's TCP gets to ~4.3 cm: the blade reaches past it). Targets lie in "
+        "a 10.5 x 14 cm area: a policy that always digs at its middle, blind, would locate "
+        "~73 % with a median of ~4.8 cm, so this metric separates little; compare rows.",
+        "",
+        "| lighting | filter | variant | N | located | Wilson 95 % | median closest approach |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in rows:
+        k = c.located or 0
+        lo, hi = wilson(k, c.trials)
+        med = "never low" if c.approach_median_m is None else f"{100 * c.approach_median_m:.1f} cm"
+        lines.append(
+            f"| {c.lighting} | {c.filter} | {c.variant} | {c.trials} | {k}/{c.trials} "
+            f"({100 * k / c.trials:.0f}%) | {100 * lo:.0f}–{100 * hi:.0f}% | {med} |"
+        )
+    return [*lines, ""]
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -316,6 +361,7 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         *_detail_table(cells),
         "",
         *_choice_section(cells),
+        *_located_section(cells),
         *_attention_section(meta.get("attention")),
         "## How to read this",
         "",

@@ -167,3 +167,13 @@ def test_the_hot_cold_choice_is_the_bottle_the_gripper_is_at():
     world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
     assert P.bottle_reached(world) is None  # the home pose is at neither bottle
     assert P.bottle_reached(World(WorldConfig("buried", seed=2))) is None
+
+
+def test_the_buried_approach_is_measured_only_low_over_the_litter():
+    world = World(WorldConfig("buried", seed=2))
+    assert P.target_approach(world) is None  # the home pose is high above the litter
+    tx, ty = world.scenario.target_xy
+    low = np.array([tx + 0.03, ty - 0.04, wc.LITTER_SURFACE_Z_M + 0.01])
+    assert P.target_approach(world, low) == pytest.approx(0.05)
+    assert P.target_approach(world, low + [0, 0, 0.06]) is None
+    assert P.target_approach(World(WorldConfig("hot_cold", seed=1))) is None

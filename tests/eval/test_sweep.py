@@ -211,3 +211,15 @@ def test_the_report_counts_which_hot_cold_bottle_was_chosen(tmp_path):
     # records of an older sweep (no `chosen`) count as neither bottle reached
     doc = write_report([base], tmp_path, {"command": "test"})
     assert doc["cells"][0]["chose_prompted"] == 0 and doc["cells"][0]["choice_accuracy"] is None
+
+
+def test_the_report_counts_buried_trials_that_located_the_target(tmp_path):
+    from studio.eval.report import write_report
+
+    base = {"case": "buried", "lighting": "dim", "filter": "off", "variant": "rgb"}
+    base |= {"success": False, "outcome": "timeout", "violations": 0, "interventions": 0}
+    approach = [0.02, 0.05, 0.09, None]
+    doc = write_report([{**base, "approach_m": a} for a in approach], tmp_path, {"command": "t"})
+    (cell,) = doc["cells"]
+    assert (cell["located"], cell["approach_median_m"]) == (2, 0.07)
+    assert "| dim | off | rgb | 4 | 2/4 (50%) |" in (tmp_path / "results.md").read_text()
