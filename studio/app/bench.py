@@ -4,7 +4,8 @@ Starts the studio in this process (a temporary data directory, a free port, hot_
 the page in Debian's Chromium through Playwright, and measures over two windows, one with the
 bench still ("idle") and one while the master's target moves along a 4 cm circle at 0.5 Hz as
 a gizmo drag would move it ("teleop", the issue's condition; its figures are the top-level ones):
-- pane_fps: updates per second of each live pane's <img> seen in the browser (the slowest);
+- pane_fps: new pictures per second each live pane's <img> loaded in the browser (the slowest;
+  a picture counts once, however often the page re-creates its URL);
 - ws_bytes_per_s: websocket payload bytes per second received by the browser;
 - rtf: simulated / wall time of the physics thread over the window;
 - sensor_fps: frames the sensor thread rendered per second (server side).
@@ -34,11 +35,33 @@ ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-COUNT_SRC_CHANGES = """() => {
+# A pane update counts when its <img> has loaded a picture that differs from the one it showed
+# before (compared on a 32x32 thumbnail): the page re-creates an image's blob URL on unrelated
+# re-renders, so counting `src` changes alone would count the same picture again.
+COUNT_PANE_UPDATES = """() => {
   window.__paneUpdates = new Map();
+  const canvas = document.createElement('canvas');
+  canvas.width = canvas.height = 32;
+  const ctx = canvas.getContext('2d', {willReadFrequently: true});
+  const last = new WeakMap();
+  const onLoad = (img) => {
+    ctx.drawImage(img, 0, 0, 32, 32);
+    const px = ctx.getImageData(0, 0, 32, 32).data;
+    let h = 0;
+    for (let i = 0; i < px.length; i++) h = (Math.imul(h, 31) + px[i]) | 0;
+    if (last.get(img) !== h) {
+      last.set(img, h);
+      window.__paneUpdates.set(img, (window.__paneUpdates.get(img) || 0) + 1);
+    }
+  };
+  const watch = (img) => {
+    if (img.__paneWatched) return;
+    img.__paneWatched = true;
+    img.addEventListener('load', () => onLoad(img));
+  };
+  document.querySelectorAll('img').forEach(watch);
   new MutationObserver((ms) => { for (const m of ms) {
-
-    window.__paneUpdates.set(m.target, (window.__paneUpdates.get(m.target) || 0) + 1);
+    if (m.target.tagName === 'IMG') watch(m.target);
   }}).observe(document.body, {attributes: true, attributeFilter: ['src'], subtree: true});
 }"""
 READ_COUNTS = "() => Array.from(window.__paneUpdates.values()).sort((a, b) => b - a)"
@@ -123,7 +146,7 @@ def _move_master(app: Any, stop: threading.Event) -> None:
 
 
 def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[str, Any]:
-    page.evaluate(COUNT_SRC_CHANGES)
+    page.evaluate(COUNT_PANE_UPDATES)
     bytes0, frames0 = received[0], app.sensors.frames_rendered
     with app.state.lock:
         step0 = app.physics.session.step_index
