@@ -132,7 +132,8 @@ class Catalog:
         created = dt.datetime.fromtimestamp(path.stat().st_mtime, dt.timezone.utc)
         m = info.meta
         row = EpisodeRow(
-            *(info.episode_id, path.name, m.scenario, m.prompt, m.seed, m.lighting),
+            *(info.episode_id, path.name, m.scenario, labels.prompt or m.prompt, m.seed),
+            m.lighting,
             *(m.operator, m.end_effector, m.variant or m.checkpoint, info.duration_s),
             messages=dict(info.messages),
             label=labels.label,
@@ -193,6 +194,16 @@ class Catalog:
         labels = self._labels(row).touched(trim_start_s=start_s, trim_end_s=end_s)
         return self._store_labels(row, labels)
 
+    def set_prompt(self, ref: str, prompt: str) -> EpisodeRow:
+        """Replace the episode's task prompt (training and export read the row's prompt). The
+        recorded one stays in the MCAP file; the edit lives in the sidecar, like the labels."""
+        row = self.get(ref)
+        try:
+            text = sidecar.check_prompt(prompt)
+        except ValueError as exc:
+            raise CatalogError(str(exc)) from None
+        return self._store_labels(row, self._labels(row).touched(prompt=text))
+
     def remove(self, ref: str) -> None:
         self._exec("DELETE FROM episodes WHERE episode_id = ?", (self.resolve(ref),))
 
@@ -210,14 +221,19 @@ class Catalog:
     # ---- internals ----------------------------------------------------------------------
 
     def _labels(self, row: EpisodeRow) -> sidecar.Labels:
-        return sidecar.Labels(row.label, row.note, row.trim_start_s, row.trim_end_s)
+        current = sidecar.read(self.root / row.path)
+        prompt = current.prompt if current is not None else None
+        return sidecar.Labels(row.label, row.note, row.trim_start_s, row.trim_end_s, prompt=prompt)
 
     def _store_labels(self, row: EpisodeRow, labels: sidecar.Labels) -> EpisodeRow:
         sidecar.write(self.root / row.path, labels)
         self._exec(
-            "UPDATE episodes SET label = ?, note = ?, trim_start_s = ?, trim_end_s = ? "
-            "WHERE episode_id = ?",
-            (labels.label, labels.note, labels.trim_start_s, labels.trim_end_s, row.episode_id),
+            "UPDATE episodes SET label = ?, note = ?, trim_start_s = ?, trim_end_s = ?, "
+            "prompt = COALESCE(?, prompt) WHERE episode_id = ?",
+            (
+                *(labels.label, labels.note, labels.trim_start_s, labels.trim_end_s),
+                *(labels.prompt, row.episode_id),
+            ),
         )
         return self.get(row.episode_id)
 

@@ -62,6 +62,9 @@ class Dataset:
     def trim(self, ref: str, start_s: float | None, end_s: float | None) -> EpisodeRow:
         return self.catalog.set_trim(ref, start_s, end_s)
 
+    def set_prompt(self, ref: str, prompt: str) -> EpisodeRow:
+        return self.catalog.set_prompt(ref, prompt)
+
     def delete(self, ref: str) -> Path:
         """Move the episode (and its sidecar) to trash/; returns where it went."""
         row = self.catalog.get(ref)

@@ -26,6 +26,7 @@ class Labels:
     trim_start_s: float | None = None
     trim_end_s: float | None = None
     updated: str = ""
+    prompt: str | None = None  # an edited task prompt; None: the one recorded in the episode
 
     def __post_init__(self) -> None:
         if self.label not in LABELS:
@@ -35,10 +36,25 @@ class Labels:
             raise ValueError(f"trim start {s!r} s; accepted: >= 0")
         if s is not None and e is not None and e <= s:
             raise ValueError(f"trim end {e!r} s must be after trim start {s!r} s")
+        if self.prompt is not None:
+            check_prompt(self.prompt)
 
     def touched(self, **changes: object) -> Labels:
         now = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
         return replace(self, **changes, updated=now)  # type: ignore[arg-type]
+
+
+MAX_PROMPT_CHARS = 200
+
+
+def check_prompt(prompt: str) -> str:
+    """`prompt` stripped, or ValueError naming what is accepted."""
+    text = prompt.strip()
+    if not text or len(text) > MAX_PROMPT_CHARS or any(c in text for c in "\r\n\t"):
+        raise ValueError(
+            f"prompt {prompt[:40]!r}; accepted: one line of 1-{MAX_PROMPT_CHARS} characters"
+        )
+    return text
 
 
 def read(mcap: Path) -> Labels | None:
@@ -52,6 +68,7 @@ def read(mcap: Path) -> Labels | None:
             trim_start_s=raw.get("trim_start_s"),
             trim_end_s=raw.get("trim_end_s"),
             updated=str(raw.get("updated", "")),
+            prompt=None if raw.get("prompt") is None else str(raw["prompt"]),
         )
     except (OSError, ValueError, TypeError, AttributeError):
         return None

@@ -83,7 +83,7 @@ class DatasetTab:
             self.failure = gui.add_button("Failure", color="red", icon=viser.Icon.X)
             self.note = gui.add_text("Note", initial_value="")
             self.save_note = gui.add_button("Save note")
-            self.prompt = gui.add_text("Prompt", initial_value="")
+            self.prompt = gui.add_text("Episode prompt", initial_value="")
             self.save_prompt = gui.add_button("Save prompt")
             self.trim_start = gui.add_number("Trim start [s]", initial_value=0.0, min=0.0, step=0.1)
             self.trim_end = gui.add_number("Trim end [s]", initial_value=0.0, min=0.0, step=0.1)
@@ -129,17 +129,8 @@ class DatasetTab:
         self.failure.on_click(edit("Label", lambda r: self.dataset.label(r, success=False)))
         self.save_note.on_click(edit("Note", self._write_note))
         self.apply_trim.on_click(edit("Trim", self._write_trim))
+        self.save_prompt.on_click(edit("Prompt", self._write_prompt))
         self.delete.on_click(edit("Delete", self.dataset_delete))
-
-        @self.save_prompt.on_click
-        def _(e: Any) -> None:
-            self.state.notify(
-                "Not yet",
-                "Editing the prompt needs the recorder to keep a prompt in the label sidecar; "
-                "the catalog cannot store it yet",
-                client_id=e.client_id,
-                color="yellow",
-            )
 
         @self.export_btn.on_click
         def _(e: Any) -> None:
@@ -168,6 +159,9 @@ class DatasetTab:
     def _write_note(self, ref: str) -> EpisodeRow:
         row = self.dataset.catalog.get(ref)
         return self.dataset.catalog.set_label(ref, row.label, note=clean_text(self.note.value))
+
+    def _write_prompt(self, ref: str) -> EpisodeRow:
+        return self.dataset.set_prompt(ref, self.prompt.value)
 
     def _write_trim(self, ref: str) -> EpisodeRow:
         s, e = float(self.trim_start.value), float(self.trim_end.value)

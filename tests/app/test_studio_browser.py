@@ -186,6 +186,9 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
     page.get_by_role("button", name="Success", exact=True).click()  # type: ignore[attr-defined]
     wait_text(page, "label **success**".replace("**", ""))
+    text_input(page, "Episode prompt").fill("pick up the cold bottle")  # type: ignore[attr-defined]
+    page.get_by_role("button", name="Save prompt").click()  # type: ignore[attr-defined]
+    wait_text(page, "pick up the cold bottle")
     screenshot(page, "dataset")
     studio.stop()
     again = Studio(data)
@@ -203,6 +206,7 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     with Dataset.open(data / "episodes") as ds:
         row = ds.catalog.get(target)
     assert row.label == "success" and row.note == "gizmo episode, reviewed"
+    assert row.prompt == "pick up the cold bottle"
 
 
 def test_names_typed_in_the_browser_cannot_leave_the_data_directory(data: Path) -> None:

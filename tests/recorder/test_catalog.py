@@ -124,3 +124,28 @@ def test_bad_label_and_trim_values_are_refused(root: Path, make_episode: MakeEpi
             ds.trim(ep.episode_id, 3.0, None)
         with pytest.raises(ValueError, match="'maybe'"):
             ds.catalog.set_label(ep.episode_id, "maybe")
+
+
+def test_an_edited_prompt_survives_a_rebuild_and_leaves_the_recording_untouched(
+    root: Path, make_episode: MakeEpisode
+) -> None:
+    ep = make_episode(0.5, prompt="pick up the hot bottle")
+    with Dataset.open(root) as ds:
+        mcap = ds.path(ds.catalog.get(ep.episode_id))
+        before = mcap.read_bytes()
+        ds.label(ep.episode_id, success=True, note="ok")
+        row = ds.set_prompt(ep.episode_id, "  pick up the cold bottle ")
+        assert row.prompt == "pick up the cold bottle" and row.label == "success"
+        ds.trim(ep.episode_id, 0.1, None)  # a later label edit keeps the edited prompt
+        assert ds.catalog.get(ep.episode_id).prompt == "pick up the cold bottle"
+        for bad in ("", "two\nlines", "x" * 201):
+            with pytest.raises(CatalogError, match="accepted: one line"):
+                ds.set_prompt(ep.episode_id, bad)
+    assert mcap.read_bytes() == before  # the recorded prompt stays in the file
+    for name in os.listdir(root):
+        if name.startswith("catalog.db"):
+            os.remove(root / name)
+    with Dataset.open(root) as ds:
+        ds.rebuild()
+        row = ds.catalog.get(ep.episode_id)
+    assert row.prompt == "pick up the cold bottle" and row.note == "ok"
