@@ -54,9 +54,16 @@ class StudioServer:
         )
         self.server.initial_camera.position = (1.5, -2.1, 1.0)
         self.server.initial_camera.look_at = (0.25, -0.7, 0.25)
-        # No shadow maps: each cascade is another pass over the scene, and a browser without
-        # a GPU (software WebGL) then draws a frame in seconds, holding up the panes behind it.
+        # No shadow maps and no image-based lighting: viser applies incoming messages (the
+        # panes too) once per drawn frame, and a browser without a GPU (software WebGL) draws a
+        # frame of the arms lit by the default HDRI in ~4x the time it takes with plain lights
+        # (measured: 14 vs 45 frames/s idle, 1.8 vs 7.8 while the arm moves). A hemisphere
+        # light gives back the ambient fill the environment map provided.
         self.server.scene.configure_default_lights(cast_shadow=False)
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.add_light_hemisphere(
+            "/lights/fill", sky_color=(255, 255, 255), ground_color=(150, 150, 160), intensity=2.0
+        )
         self.state = StudioState()
         self.control = Control(self.server)
         cfg = config or WorldConfig("hot_cold")
