@@ -48,6 +48,11 @@ class TargetTrajectory:
             t += wp.duration_s + wp.hold_s
             prev = wp.T_base_tcp
         self.start, self.duration_s = start, t
+        # log(R_a^T R_b) of each segment, once: sampling at 500 Hz then costs one exp.
+        self._log = [
+            Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec()
+            for _, _, a, b, _ in self.segments
+        ]
         n = int(self.duration_s * 50) + 4  # tremor knots at 50 Hz, smoothed
         raw = rng.standard_normal((n, 3))
         kernel = np.exp(-0.5 * (np.arange(-6, 7) / 3.0) ** 2)
@@ -63,33 +68,34 @@ class TargetTrajectory:
 
     def sample(self, t: float) -> tuple[np.ndarray, bool | None]:
         """Target pose at time t and the gripper command in force then (None = unchanged)."""
-        active, grip = None, None
-        for seg in self.segments:
-            t0, t1, _, _, wp = seg
+        active, grip = -1, None
+        for k, (t0, t1, _, _, wp) in enumerate(self.segments):
             if t < t0:
                 break
-            active = seg
+            active = k
             if t >= t1 and wp.gripper_closed is not None:
                 grip = wp.gripper_closed
-        if active is None:
+        if active < 0:
             out = self.start.copy()
         else:
-            t0, t1, a, b, _ = active
-            out = _interp(a, b, min_jerk((t - t0) / max(t1 - t0, 1e-9)))
+            t0, t1, a, b, _ = self.segments[active]
+            out = _interp(a, b, min_jerk((t - t0) / max(t1 - t0, 1e-9)), self._log[active])
         out[:3, 3] += self.noise(t)
         return out, grip
 
 
-def _interp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+def _interp(a: np.ndarray, b: np.ndarray, s: float, log_ab: np.ndarray) -> np.ndarray:
+    """Pose at profile value s from a to b; log_ab = log(R_a^T R_b) as a rotation vector."""
     T = np.eye(4)
     T[:3, 3] = a[:3, 3] + s * (b[:3, 3] - a[:3, 3])
-    R_ab = a[:3, :3].T @ b[:3, :3]
-    if s >= 1.0 or np.abs(R_ab - np.eye(3)).max() < 1e-12:
+    theta = float(np.sqrt(log_ab @ log_ab))
+    if s >= 1.0 or theta < 1e-12:
         T[:3, :3] = b[:3, :3] if s >= 1.0 else a[:3, :3]
-    else:  # slerp: R(s) = R_a exp(s log(R_a^T R_b))
-        T[:3, :3] = (
-            a[:3, :3] @ Rotation.from_rotvec(s * Rotation.from_matrix(R_ab).as_rotvec()).as_matrix()
-        )
+    else:  # slerp: R(s) = R_a exp(s log(R_a^T R_b)), exp by Rodrigues' formula
+        k = log_ab / theta
+        K = np.array(((0.0, -k[2], k[1]), (k[2], 0.0, -k[0]), (-k[1], k[0], 0.0)))
+        a_s = s * theta
+        T[:3, :3] = a[:3, :3] @ (np.eye(3) + np.sin(a_s) * K + (1.0 - np.cos(a_s)) * (K @ K))
     return T
 
 
