@@ -141,8 +141,8 @@ class SafetyFilter:
 
     def barrier_values(self, q_rad: np.ndarray) -> np.ndarray:
         """h (S, P) [m] of every sphere-primitive pair at q (for checks from outside)."""
-        state = self.robot.evaluate(np.asarray(q_rad, dtype=float))
-        h = self._env.barriers(state.centers_base_m, self._radii, self.config.margin_m)
+        centers = self.robot.sphere_centers(np.asarray(q_rad, dtype=float))
+        h = self._env.barriers(centers, self._radii, self.config.margin_m)
         return h.reshape(-1, self._n_prims)
 
     def step(self, q: np.ndarray, u_vla: np.ndarray) -> FilterResult:

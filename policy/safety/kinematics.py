@@ -129,6 +129,13 @@ class PandaKinematics:
         centers = kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
         return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:])
 
+    def sphere_centers(self, q_rad: np.ndarray) -> np.ndarray:
+        """(S, 3) sphere centres at `q_rad` from forward kinematics alone (no Jacobians): the
+        filter's exact check of a step. Leaves pinocchio's data at q_rad."""
+        pin.forwardKinematics(self.model, self.data, q_rad)
+        T = np.array([M.homogeneous for M in self.data.oMi.tolist()])
+        return kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
+
     def sphere_jacobians(self, state: KinematicState) -> np.ndarray:
         """(S, 3, 7) d c_i / d q in the base frame (used by tests and tools, not the hot path)."""
         c = state.centers_base_m

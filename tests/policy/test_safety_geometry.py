@@ -224,3 +224,10 @@ def test_a_kinematic_state_is_not_changed_by_the_next_evaluation(stick):
     stick.evaluate(q + 0.3)
     for a, b in zip(state, before, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@settings(max_examples=20, deadline=None)
+@given(frac=FRACS)
+def test_sphere_centres_from_forward_kinematics_match_the_full_evaluation(stick, frac):
+    q = _q(stick, frac)
+    np.testing.assert_array_equal(stick.sphere_centers(q), stick.evaluate(q).centers_base_m)
