@@ -129,10 +129,20 @@ class TrainConfig:
     checkpoint_every: int = 500
     keep_checkpoints: int = 2
     mixed_precision: bool = True  # bf16 autocast + TF32 where the device supports them
+    # Oversampling of each episode's first `early_steps` samples, where the demonstration
+    # commits to a target while the arm's state does not reveal which one yet: a fraction
+    # `early_frac` of every batch is drawn from them (0: uniform over all samples).
+    early_frac: float = 0.0
+    early_steps: int = 10
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")
         _positive(self, "checkpoint_every", "keep_checkpoints")
+        if not 0.0 <= self.early_frac <= 1.0 or self.early_steps < 1:
+            raise PolicyError(
+                f"need 0 <= early_frac <= 1 and early_steps >= 1, got "
+                f"{self.early_frac!r}, {self.early_steps!r}"
+            )
         if not 0.0 <= self.warmup_frac < 1.0:
             raise PolicyError(f"warmup_frac must be in [0, 1), got {self.warmup_frac!r}")
         if not all(0.0 <= b < 1.0 for b in self.betas) or len(self.betas) != 2:

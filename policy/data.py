@@ -239,6 +239,10 @@ class SyntheticEpisodes:
             self._render(e, ep["ee"][t]), self._state(ep["ee"][t]), ep["prompt"], actions, mask
         )
 
+    def step_in_episode(self) -> np.ndarray:
+        """`(N,)` each sample's index within its episode."""
+        return np.tile(np.arange(self.steps, dtype=np.int64), len(self._episodes))
+
     def prompts(self) -> tuple[str, ...]:
         return tuple(sorted({ep["prompt"] for ep in self._episodes}))
 

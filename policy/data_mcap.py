@@ -209,6 +209,10 @@ class McapEpisodes:
         actions, mask = chunk_actions(self._actions[e], k, self.horizon)
         return Sample(views, self._states[e][k], self._prompts[e], actions, mask)
 
+    def step_in_episode(self) -> np.ndarray:
+        """`(N,)` each sample's index within its episode (0 at the episode's first sample)."""
+        return np.array([k for _, k in self._index], dtype=np.int64)
+
     def prompts(self) -> tuple[str, ...]:
         return tuple(sorted(set(self._prompts)))
 

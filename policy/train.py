@@ -90,6 +90,20 @@ def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _early_samples(source: EpisodeSource, cfg: TrainConfig) -> np.ndarray | None:
+    """Indices of the samples within `cfg.early_steps` of their episode's start (None when
+    `early_frac` is 0); a source must tell each sample's step to be oversampled."""
+    if cfg.early_frac <= 0:
+        return None
+    steps = getattr(source, "step_in_episode", None)
+    if steps is None:
+        raise PolicyError(f"early_frac needs a source with step_in_episode(); {type(source)}")
+    early = np.flatnonzero(np.asarray(steps()) < cfg.early_steps)
+    if not len(early):
+        raise PolicyError("early_frac: no sample within early_steps of an episode start")
+    return early
+
+
 def _comparable(cfg: RunConfig) -> dict[str, Any]:
     data = cfg.to_dict()
     for key in ("log_every", "checkpoint_every", "keep_checkpoints"):
@@ -199,6 +213,7 @@ def train(
         }
     )
     per_step = cfg.batch_size * cfg.grad_accum * world
+    early = _early_samples(source, cfg)
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
     step = saved_step = start
     with _sigterm_sets(stop):
@@ -208,6 +223,9 @@ def train(
                 key = [cfg.seed, step, micro, rank]
                 rng = np.random.default_rng(key)
                 idx = rng.integers(0, len(source), size=cfg.batch_size)
+                if early is not None:  # the first n_early of the batch from episode starts
+                    n_early = int(round(cfg.early_frac * cfg.batch_size))
+                    idx[:n_early] = early[rng.integers(0, len(early), size=n_early)]
                 batch = collate(
                     [source[int(i)] for i in idx],
                     image_size=mcfg.image_size,

@@ -27,6 +27,13 @@ def register(sub: Any) -> None:
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
     p.add_argument("--seed", type=int, default=None, help="seed (preset default 0)")
     p.add_argument("--grad-accum", type=int, default=None, help="micro-batches per step")
+    p.add_argument(
+        "--early-frac",
+        type=float,
+        default=None,
+        help="fraction of each batch from the first --early-steps samples of episodes",
+    )
+    p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn or hf")
     p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
     p.set_defaults(func=run)
@@ -42,7 +49,13 @@ def run(args: argparse.Namespace) -> int:
         model["backbone"] = args.backbone
     if args.backbone_path is not None:
         model["backbone_path"] = args.backbone_path
-    given = (("steps", args.steps), ("seed", args.seed), ("grad_accum", args.grad_accum))
+    given = (
+        ("steps", args.steps),
+        ("seed", args.seed),
+        ("grad_accum", args.grad_accum),
+        ("early_frac", args.early_frac),
+        ("early_steps", args.early_steps),
+    )
     overrides = {k: v for k, v in given if v is not None}
     config = preset(args.preset, model=model, **overrides)
     # Recorded views are decoded once per episode at the model's image size (decoded-sample

@@ -150,3 +150,28 @@ def test_sigterm_stops_the_training_process_cleanly(tmp_path):
     lines = [json.loads(line) for line in stdout.splitlines()]
     assert lines[-1]["event"] == "stopped"
     assert lines[-2]["event"] == "checkpoint" and load_checkpoint(out)["step"] == lines[-1]["step"]
+
+
+class _Seen(SyntheticEpisodes):
+    """The synthetic source, remembering which samples the trainer drew."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.drawn: list[int] = []
+
+    def __getitem__(self, index):
+        self.drawn.append(index)
+        return super().__getitem__(index)
+
+
+def test_early_frac_draws_that_share_of_each_batch_from_episode_starts(tmp_path):
+    cfg = preset("tiny", steps=3, batch_size=8, early_frac=0.5, early_steps=2)
+    source = _Seen(3, steps=12, horizon=cfg.model.horizon)
+    train(cfg, source, tmp_path, device="cpu")
+    steps = source.step_in_episode()[source.drawn]
+    assert len(steps) == 3 * 8
+    for batch in steps.reshape(3, 8):
+        assert (batch[:4] < 2).all()  # the early half of each batch
+    assert (steps >= 2).any()  # the rest is uniform over all samples
+    with pytest.raises(PolicyError, match="early_frac"):
+        TrainConfig(early_frac=1.5)
