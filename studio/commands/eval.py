@@ -18,7 +18,8 @@ from typing import Any
 from studio.errors import StudioError
 
 SCENARIOS = ("hot_cold", "buried", "mirror")
-CASES = ("hot_cold", "buried", "single_box", "mirror")  # mirrors studio.eval.protocol.CASES
+PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # studio.eval.protocol's
+CASES = (*PAPER_CASES, "hot_cold_seen")  # + the diagnostic: hot/cold in the training layouts
 LIGHTINGS = ("normal", "dim")
 
 
@@ -52,7 +53,13 @@ def register(sub: Any) -> None:
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="trials.jsonl + results.*")
     p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
     p.add_argument("--mirror-trials", type=int, default=None, help="N per Scenario III cell")
-    p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    p.add_argument(
+        "--cases",
+        nargs="+",
+        default=list(PAPER_CASES),
+        choices=CASES,
+        help="Table I rows (default); hot_cold_seen: hot/cold in the training layouts",
+    )
     p.add_argument("--lightings", nargs="+", default=list(LIGHTINGS), choices=LIGHTINGS)
     p.add_argument("--filters", nargs="+", default=["off", "on"], choices=("off", "on"))
     p.add_argument("--seed", type=int, default=0, help="world seed of trial 0 of every cell")

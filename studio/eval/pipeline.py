@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
-from studio.eval.protocol import CASES, LIGHTINGS
+from studio.eval.protocol import CASES, LIGHTINGS, PAPER_CASES
 from studio.eval.sweep import VARIANTS
 
 log = logging.getLogger(__name__)
@@ -69,7 +69,7 @@ class PipelineConfig:
 
     @property
     def cases(self) -> list[str]:
-        return [c for c, s in CASES.items() if s == self.scenario]
+        return [c for c in PAPER_CASES if CASES[c] == self.scenario]
 
 
 def collect(cfg: PipelineConfig, progress: Progress) -> int:

@@ -6,6 +6,9 @@ Cases (rows of Table I):
                 success = the prompted bottle lifted; wrong_target = the other bottle lifted;
                 chosen = the bottle the gripper went for (`bottle_reached`), a separate
                 metric of the choice alone, scored whether or not the grasp then succeeds.
+    hot_cold_seen  a diagnostic, not a row of the paper: hot_cold in the training layouts
+                (`opaque` / `transparent`, no distractor), scored the same way; it separates
+                "the policy reads the thermal view" from "the unseen heated distractor misleads it".
     buried      closed loop; success = the target unearthed (the paper's softened criterion);
                 approach_m = the TCP's closest horizontal approach to the hidden target while
                 at most APPROACH_HEIGHT_M above the litter (`target_approach`), a separate
@@ -51,10 +54,12 @@ log = logging.getLogger(__name__)
 
 CASES: dict[str, str] = {  # case -> scenario
     "hot_cold": "hot_cold",
+    "hot_cold_seen": "hot_cold",
     "buried": "buried",
     "single_box": "mirror",
     "mirror": "mirror",
 }
+PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # Table I's rows
 LIGHTINGS = ("normal", "dim")
 TEMPLATE_MAX_ANGLE_DEG = 45.0
 PATH_STEPS = 10
@@ -103,6 +108,8 @@ class TrialSpec:
     def world_config(self) -> WorldConfig:
         if self.case == "hot_cold":
             variant: str | None = HOT_COLD_EVAL_VARIANTS[self.seed % 2]
+        elif self.case == "hot_cold_seen":
+            variant = HotCold.training_variants[self.seed % 2]
         elif self.case == "buried":
             variant = None
         else:

@@ -47,6 +47,7 @@ from studio.eval.sweep import ORACLE, VARIANTS
 
 ROWS = {
     "hot_cold": "1. Hot/Cold Bottle",
+    "hot_cold_seen": "1*. Hot/Cold, training layouts (diagnostic, not in the paper)",
     "buried": "2. Buried Object",
     "single_box": "3a. Single Box Success",
     "mirror": "3b. Mirror Rejection Success",
@@ -66,7 +67,7 @@ FILES = ("results.md", "results.csv", "results.json", "results.png")
 
 def paper_rate(case: str, lighting: str, filter_: str, variant: str) -> float | None:
     """The paper's success rate of a cell (None for the oracle row)."""
-    if variant not in VARIANTS:
+    if variant not in VARIANTS or case not in PAPER:
         return None
     i = COLUMNS.index((lighting, filter_)) * len(VARIANTS) + VARIANTS.index(variant)
     v = PAPER[case][i]
@@ -130,6 +131,7 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
         mirror = CASES[case] == "mirror"
         outcome = [r["outcome"] for r in rs]
         choice = [r.get("chosen") for r in rs]
+        hot_cold = CASES[case] == "hot_cold"
         approach = [math.inf if r.get("approach_m") is None else r["approach_m"] for r in rs]
         wrong = None
         if case != "buried":
@@ -152,8 +154,8 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 violation_checks=sum(int(r["violations"]) for r in rs),
                 intervention_ticks=sum(int(r["interventions"]) for r in rs),
                 paper_success_rate=paper_rate(case, lighting, filter_, variant),
-                chose_prompted=choice.count(PROMPTED) if case == "hot_cold" else None,
-                chose_other=choice.count(OTHER) if case == "hot_cold" else None,
+                chose_prompted=choice.count(PROMPTED) if hot_cold else None,
+                chose_other=choice.count(OTHER) if hot_cold else None,
                 located=sum(a < LOCATE_RADIUS_M for a in approach) if case == "buried" else None,
                 approach_median_m=_median(approach) if case == "buried" else None,
             )
@@ -193,7 +195,7 @@ def _layout_table(cells: list[Cell], *, paper: bool) -> list[str]:
             head.append(f"{lighting} / filter {f} / {VARIANT_TITLES.get(v, v)}")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for case, title in ROWS.items():
-        if not paper and not any(c.case == case for c in cells):
+        if (paper and case not in PAPER) or (not paper and not any(c.case == case for c in cells)):
             continue
         row = [title]
         for lighting, f in COLUMNS:
@@ -241,9 +243,9 @@ def _choice_section(cells: list[Cell]) -> list[str]:
         "accuracy = prompted / (prompted + other); a policy blind to which bottle is hot scores "
         "50 % on it.",
         "",
-        "| lighting | filter | variant | N | reached prompted | reached other | neither "
+        "| case | lighting | filter | variant | N | reached prompted | reached other | neither "
         "| choice accuracy | Wilson 95 % |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in rows:
         k, n, (lo, hi) = c.choice_accuracy  # type: ignore[misc]
@@ -251,7 +253,8 @@ def _choice_section(cells: list[Cell]) -> list[str]:
         ci = f"{100 * lo:.0f}–{100 * hi:.0f}%" if n else "–"
         neither = c.trials - n
         lines.append(
-            f"| {c.lighting} | {c.filter} | {c.variant} | {c.trials} | {c.chose_prompted} | "
+            f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | {c.trials} | "
+            f"{c.chose_prompted} | "
             f"{c.chose_other} | {neither} | {acc} | {ci} |"
         )
     return [*lines, ""]

@@ -25,14 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
-from studio.eval.protocol import CASES, LIGHTINGS, TrialSpec
+from studio.eval.protocol import CASES, LIGHTINGS, PAPER_CASES, TrialSpec
 
 log = logging.getLogger(__name__)
 
 VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")
 ORACLE = "oracle"
 TRIALS_FILE = "trials.jsonl"
-PAPER_TRIALS = {"hot_cold": 50, "buried": 50, "single_box": 20, "mirror": 20}
+PAPER_TRIALS = {"hot_cold": 50, "hot_cold_seen": 50, "buried": 50, "single_box": 20, "mirror": 20}
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def plan(
     *,
     trials: int | None = None,
     mirror_trials: int | None = None,
-    cases: Iterable[str] = tuple(CASES),
+    cases: Iterable[str] = PAPER_CASES,
     lightings: Iterable[str] = LIGHTINGS,
     filters: Iterable[bool] = (False, True),
     seed: int = 0,

@@ -54,6 +54,8 @@ def test_trial_specs_use_the_evaluation_layouts():
         P.HOT_COLD_EVAL_VARIANTS
     )
     assert TrialSpec("mirror", "normal", False, 3).world_config().variant == "mirror"
+    seen = {TrialSpec("hot_cold_seen", "normal", True, s).world_config().variant for s in (0, 1)}
+    assert seen == {"opaque", "transparent"}  # the diagnostic: the training layouts
     assert TrialSpec("single_box", "normal", False, 3).world_config().scenario == "mirror"
     with pytest.raises(Exception, match="available"):
         TrialSpec("mirrors", "normal", False, 0)

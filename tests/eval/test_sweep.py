@@ -207,7 +207,7 @@ def test_the_report_counts_which_hot_cold_bottle_was_chosen(tmp_path):
     lo, hi = cell["choice_wilson_95"]
     assert 0.0 < lo < 0.75 < hi <= 1.0
     md = (tmp_path / "results.md").read_text()
-    assert "| normal | on | rgbt | 5 | 3 | 1 | 1 | 3/4 (75%) |" in md
+    assert "| hot_cold | normal | on | rgbt | 5 | 3 | 1 | 1 | 3/4 (75%) |" in md
     # records of an older sweep (no `chosen`) count as neither bottle reached
     doc = write_report([base], tmp_path, {"command": "test"})
     assert doc["cells"][0]["chose_prompted"] == 0 and doc["cells"][0]["choice_accuracy"] is None
