@@ -9,6 +9,9 @@ a gizmo drag would move it ("teleop", the issue's condition; its figures are the
 - ws_bytes_per_s: websocket payload bytes per second received by the browser;
 - rtf: simulated / wall time of the physics thread over the window;
 - sensor_fps: frames the sensor thread rendered per second (server side).
+A third window repeats "teleop" with the page's 3D view set to "off" ("teleop_3d_off"): viser
+applies incoming messages, the panes included, once per drawn 3D frame, and a browser without a
+GPU draws a frame of the two arms in ~0.1-0.2 s, so that choice is what such a client needs.
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
@@ -117,6 +120,9 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                 mover.start()
                 try:
                     windows["teleop"] = measure(app, page, received, window_s)
+                    app._set_view("off")  # the "3D view: off" choice of the page
+                    time.sleep(2.0)
+                    windows["teleop_3d_off"] = measure(app, page, received, window_s)
                 finally:
                     moving.set()
                     mover.join(timeout=5)
@@ -127,6 +133,7 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
     return {
         **windows["teleop"],
         "idle": windows["idle"],
+        "teleop_3d_off": windows["teleop_3d_off"],
         "client": "Chromium (headless, software WebGL) via Playwright",
         "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
     }

@@ -33,7 +33,8 @@ from studio.sim.scene import WorldConfig
 
 log = logging.getLogger(__name__)
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
-VIEWS = ("live", "episode", "replay")
+# "off" hides the 3D view: a browser without a GPU then spends its frames on the panes.
+VIEWS = ("live", "episode", "replay", "off")
 
 
 class StudioServer:

@@ -1,9 +1,9 @@
 """The sensor thread: renders the three views from snapshots and streams them to the page.
 
-At pane rate it copies the state between two physics steps (`state.lock`), renders RGB /
-thermal / depth with its own `SensorRig` (its GL context is bound to this thread), hands the
-frames to an open recording, and updates the live 3D scene and the panes (viser JPEG-encodes
-on this thread, never on the physics thread).
+At the camera rate (30 Hz, wall clock) it copies the state between two physics steps
+(`state.lock`), renders RGB / thermal / depth with its own `SensorRig` (its GL context is bound
+to this thread), hands the frames to an open recording, and updates the live 3D scene and the
+panes (viser JPEG-encodes on this thread, never on the physics thread).
 """
 
 from __future__ import annotations
@@ -22,9 +22,12 @@ from studio.app.recording import LiveRecording
 from studio.app.state import StudioState
 from studio.sim.scene import World
 from studio.sim.sensors import CameraModel, Frames, SensorRig
+from studio.teleop.rates import CAMERA_HZ
 
 log = logging.getLogger(__name__)
-PANE_HZ = 15.0
+# The camera rate of recorded episodes (`rates.CAMERA_HZ`): an episode recorded from the page has
+# its frames at the rate of one collected headless.
+PANE_HZ = float(CAMERA_HZ)
 
 
 @dataclass(frozen=True)
