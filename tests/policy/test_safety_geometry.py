@@ -132,19 +132,25 @@ def _rot(rng: np.random.Generator) -> np.ndarray:
     return Q * np.sign(np.linalg.det(Q))
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_distances_match_brute_force_and_gradients_match_finite_differences(seed):
-    rng = np.random.default_rng(seed)
-    T_box, T_cyl = translation(*rng.uniform(-0.3, 0.3, 3)), translation(*rng.uniform(-0.3, 0.3, 3))
+def _random_primitives(rng: np.random.Generator, spread: float, size: tuple, radius: tuple):
+    """A half-space, a box and a cylinder at random poses (sizes drawn from the ranges)."""
+    T_box = translation(*rng.uniform(-spread, spread, 3))
+    T_cyl = translation(*rng.uniform(-spread, spread, 3))
     T_box[:3, :3], T_cyl[:3, :3] = _rot(rng), _rot(rng)
-    he = rng.uniform(0.02, 0.2, 3)
-    rc, hl = rng.uniform(0.02, 0.1), rng.uniform(0.02, 0.2)
+    he, rc, hl = rng.uniform(*size, 3), rng.uniform(*radius), rng.uniform(*size)
     n = rng.normal(size=3)
     n /= np.linalg.norm(n)
     env = Environment(
         [HalfSpace("h", tuple(n), 0.1), Box.at("b", T_box, he), Cylinder.at("c", T_cyl, rc, hl)]
     )
+    return T_box, he, T_cyl, rc, hl, n, env
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_distances_match_brute_force_and_gradients_match_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    T_box, he, T_cyl, rc, hl, n, env = _random_primitives(rng, 0.3, (0.02, 0.2), (0.02, 0.1))
     centers = rng.uniform(-0.6, 0.6, size=(30, 3))
     radii = rng.uniform(0.0, 0.05, 30)
     d, g = env.evaluate(centers, radii)
@@ -174,14 +180,7 @@ def test_distances_match_brute_force_and_gradients_match_finite_differences(seed
 def test_compiled_kernels_match_the_vectorised_reference_inside_and_out(seed):
     """The filter's numba kernels against the numpy formulas of `distance` (sub-gradients too)."""
     rng = np.random.default_rng(seed)
-    T_box, T_cyl = translation(*rng.uniform(-0.2, 0.2, 3)), translation(*rng.uniform(-0.2, 0.2, 3))
-    T_box[:3, :3], T_cyl[:3, :3] = _rot(rng), _rot(rng)
-    he, rc, hl = rng.uniform(0.05, 0.3, 3), rng.uniform(0.05, 0.2), rng.uniform(0.05, 0.3)
-    n = rng.normal(size=3)
-    n /= np.linalg.norm(n)
-    env = Environment(
-        [HalfSpace("h", tuple(n), 0.1), Box.at("b", T_box, he), Cylinder.at("c", T_cyl, rc, hl)]
-    )
+    T_box, he, T_cyl, rc, hl, n, env = _random_primitives(rng, 0.2, (0.05, 0.3), (0.05, 0.2))
     centers = rng.uniform(-0.4, 0.4, size=(60, 3))  # many inside the box and the cylinder
     radii = rng.uniform(0.0, 0.05, 60)
     d_hs, g_hs = halfspace_distance(centers, radii, n[None], np.array([0.1]))
