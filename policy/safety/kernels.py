@@ -3,7 +3,8 @@ r"""Compiled (numba) inner loops of the filter step: barriers, CBF rows, checks.
 The filter's step is a few dozen small array operations on S spheres x P primitives (S <= 80,
 P <= 5); as numpy calls each costs microseconds of dispatch for nanoseconds of arithmetic. These
 kernels do the same arithmetic in one loop each, compiled once per machine (`cache=True` keeps
-the machine code next to this file; the first import after a change compiles for ~2 s).
+the machine code next to this file, or in numba's user cache where that is read-only; the first
+call after a change compiles for ~5 s).
 
 Primitives are packed into one float array `geom` (P, 16) and a kind code per row:
 
