@@ -106,7 +106,6 @@ class Environment:
         if len(set(names)) != len(names):
             raise SafetyConfigError(f"Primitive names must be unique, got {names}")
         self.names: tuple[str, ...] = tuple(names)
-        self.n_halfspaces, self.n_boxes, self.n_cylinders = len(hs), len(boxes), len(cyls)
         kinds = [kernels.HALFSPACE] * len(hs) + [kernels.BOX] * len(boxes)
         self.kind = np.array(kinds + [kernels.CYLINDER] * len(cyls), dtype=np.int64)
         self.geom = np.zeros((len(self.primitives), 16))

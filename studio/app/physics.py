@@ -167,8 +167,4 @@ class PhysicsThread(threading.Thread):
 
     def T_world_master_base(self) -> np.ndarray:
         """(lock held) the master's base in the world frame."""
-        body = self.world.data.body(self.world.master.base_body)
-        T = np.eye(4)
-        T[:3, :3] = body.xmat.reshape(3, 3)
-        T[:3, 3] = body.xpos
-        return T
+        return self.world.T_world_body(self.world.master.base_body)

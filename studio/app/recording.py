@@ -23,8 +23,9 @@ import numpy.typing as npt
 
 from recorder import Recorder, RecorderError
 from studio.sim.scene import World
-from studio.sim.sensors import CameraModel
+from studio.sim.sensors import CameraModel, Frames
 from studio.teleop.episode import episode_meta
+from studio.teleop.sink import offer_frames
 
 log = logging.getLogger(__name__)
 
@@ -100,13 +101,13 @@ class LiveRecording:
             self.sink = sink
         return sink
 
-    def add_frames(self, t_session_ns: int, T_world_ee: np.ndarray, **views: Any) -> None:
+    def add_frames(self, t_session_ns: int, T_world_ee: np.ndarray, frames: Frames) -> None:
         """(sensor thread) one camera tick of the open episode, if any."""
         with self.lock:
             sink = self.sink
             if sink is None:
                 return
-            sink.add_camera_frames(t_session_ns, **views)
+            offer_frames(sink, t_session_ns, frames)
             sink.add_transforms(t_session_ns, {"slave_ee": T_world_ee})
 
     def end(self, *, keep: bool, wait: bool = False) -> None:

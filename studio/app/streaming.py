@@ -95,15 +95,7 @@ class SensorThread(threading.Thread):
                     T_target = ph.T_world_master_base() @ ph.session.master.T_base_target
             frames = rig.render(snap, k)
             k += 1
-            self.recording.add_frames(
-                t_session_ns,
-                T_world_ee,
-                rgb=frames.rgb,
-                thermal=frames.thermal_rgb,
-                depth=frames.depth_rgb,
-                temperature_c=frames.thermal_c,
-                depth_m=frames.depth_m,
-            )
+            self.recording.add_frames(t_session_ns, T_world_ee, frames)
             n_fps += 1
             if time.perf_counter() - t_fps >= 1.0:
                 fps = n_fps / (time.perf_counter() - t_fps)

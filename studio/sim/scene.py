@@ -238,17 +238,12 @@ class World:
     def T_world_site(self, name: str) -> np.ndarray:
         """Pose (4x4) of a site, e.g. `self.slave.tcp_site`, in the world (= slave base) frame."""
         site = self.data.site(name)
-        T = np.eye(4)
-        T[:3, :3] = site.xmat.reshape(3, 3)
-        T[:3, 3] = site.xpos
-        return T
+        return _pose(site.xmat, site.xpos)
 
     def T_world_body(self, name: str) -> np.ndarray:
+        """Pose (4x4) of a body in the world frame."""
         body = self.data.body(name)
-        T = np.eye(4)
-        T[:3, :3] = body.xmat.reshape(3, 3)
-        T[:3, 3] = body.xpos
-        return T
+        return _pose(body.xmat, body.xpos)
 
     def T_base_slave_tcp(self) -> np.ndarray:
         return self.T_world_site(self.slave.tcp_site)
@@ -291,3 +286,10 @@ class World:
 
     def success(self) -> bool:
         return self.scenario.success(self.model, self.data)
+
+
+def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.reshape(xmat, (3, 3))
+    T[:3, 3] = xpos
+    return T
