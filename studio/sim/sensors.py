@@ -241,6 +241,7 @@ class SensorRig:
     def render_thermal(
         self, data: mujoco.MjData, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
+        """Thermal pseudo-colour (H, W, 3) uint8 and reading [degC] (H, W) of the state `data`."""
         ids, depth = self.render_thermal_native(data, with_depth=bool(self._field_geoms))
         L, dB = self._geom_L[ids], self._geom_dB[ids]
         amb = self.world.scenario.ambient_c
@@ -248,7 +249,7 @@ class SensorRig:
             mask = ids == gid
             if mask.any():
                 assert depth is not None
-                xy = self._world_points(depth, mask)[:, :2]
+                xy = self._world_points(data, depth, mask)[:, :2]
                 field_c = self.world.scenario.surface_field_c(xy, name)
                 assert field_c is not None
                 eps = np.full(len(field_c), self._geom_eps[gid], np.float32)
@@ -270,14 +271,14 @@ class SensorRig:
             cv2.resize(img.temperature_c, size, interpolation=cv2.INTER_LINEAR),
         )
 
-    def _world_points(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def _world_points(self, data: mujoco.MjData, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """World points (N, 3) of the masked native thermal pixels from their depth."""
         h, w = depth.shape
         K = _intrinsics(w, h, self._thermal_fovy)
         v, u = np.nonzero(mask)
         z = depth[v, u]
         pts_cv = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
-        T = self.camera_pose(THERMAL_CAMERA.name)
+        T = self.camera_pose(THERMAL_CAMERA.name, data)
         return pts_cv @ T[:3, :3].T + T[:3, 3]
 
     def render(self, data: mujoco.MjData, frame_index: int = 0) -> Frames:
@@ -298,9 +299,10 @@ class SensorRig:
         )
 
     # --- calibration ----------------------------------------------------------------------------
-    def camera_pose(self, camera: str) -> np.ndarray:
+    def camera_pose(self, camera: str, data: mujoco.MjData | None = None) -> np.ndarray:
+        """`T_world_camera` (OpenCV convention) in the state `data` (default: the world's)."""
         cam = self.world.model.camera(camera)
-        data = self.world.data
+        data = self.world.data if data is None else data
         T = np.eye(4)
         T[:3, :3] = data.cam(cam.id).xmat.reshape(3, 3) @ _CV_FROM_GL
         T[:3, 3] = data.cam(cam.id).xpos

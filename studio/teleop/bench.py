@@ -3,7 +3,9 @@
 - ik_ms: median of one 500 Hz mink IK step of the master (frame + posture tasks, limits).
 - tracking_rmse_rad: RMS of (slave joints - the master reading they follow) over a free-motion
   demonstration (the mirror expert's moves before contact), all joints.
-- rtf_batch: simulated / wall time of a whole scripted episode with the three views at 30 Hz.
+- rtf_batch: simulated / wall time of a whole scripted episode with the three views at 30 Hz,
+  rendered on a `RenderThread` beside the physics as `safenight collect` does;
+  `rtf_batch_inline` renders them inline on the physics thread (the closed-loop rollout's way).
 - scripted_success: success rate of the scripted experts over seeded episodes per scenario.
 """
 
@@ -14,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from studio.sim.render_thread import RenderThread
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import SensorRig
 from studio.teleop.episode import run_scripted_episode
@@ -44,16 +47,25 @@ def _tracking_and_ik(seed: int) -> tuple[float, float]:
     return float(np.median(ik) * 1e3), float(np.sqrt(np.mean(np.square(err))))
 
 
+def _rtf_batch(threaded: bool) -> float:
+    """Real-time factor of one scripted hot/cold episode with the views at camera rate."""
+    world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
+    rig = RenderThread(world) if threaded else SensorRig(world)
+    try:
+        session = TeleopSession(world, sensors=rig)
+        expert = expert_for(world, seed=1)
+        t0 = time.perf_counter()
+        expert.drive(session)
+        session.finish()
+        return (session.step_index / 1000) / (time.perf_counter() - t0)
+    finally:
+        rig.close()
+
+
 def bench_teleop(*, quick: bool = False) -> dict[str, Any]:
     ik_ms, rmse = _tracking_and_ik(0)
-    world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
-    rig = SensorRig(world)
-    session = TeleopSession(world, sensors=rig)
-    expert = expert_for(world, seed=1)
-    t0 = time.perf_counter()
-    expert.drive(session)
-    rtf = (session.step_index / 1000) / (time.perf_counter() - t0)
-    rig.close()
+    rtf_inline = _rtf_batch(threaded=False)
+    rtf = _rtf_batch(threaded=True)
     n = 3 if quick else 20
     success: dict[str, float] = {}
     for scenario in EXPERTS:
@@ -69,6 +81,7 @@ def bench_teleop(*, quick: bool = False) -> dict[str, Any]:
         "ik_ms": round(ik_ms, 4),
         "tracking_rmse_rad": round(rmse, 5),
         "rtf_batch": round(rtf, 2),
+        "rtf_batch_inline": round(rtf_inline, 2),
         "scripted_success": success,
         "episodes_per_case": n,
         "rates_hz": {"master": 500, "slave_commands": 1000, "cameras": 30, "policy": 10},

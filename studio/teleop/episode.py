@@ -14,8 +14,8 @@ import numpy as np
 from policy.safety.filter import SafetyFilter
 from recorder import EpisodeMeta, Recorder
 from studio import __version__
+from studio.sim.render_thread import RenderThread
 from studio.sim.scene import World, WorldConfig
-from studio.sim.sensors import SensorRig
 from studio.teleop.scripted import expert_for
 from studio.teleop.session import TeleopSession
 
@@ -69,7 +69,7 @@ def run_scripted_episode(
 ) -> EpisodeOutcome:
     """Record (if `recorder`) one scripted demonstration of `config`; returns its outcome."""
     world = World(config)
-    rig = SensorRig(world) if sensors else None
+    rig = RenderThread(world) if sensors else None  # views rendered beside the physics
     try:
         session = TeleopSession(world, sink=recorder, sensors=rig)
         expert = expert_for(world, seed=config.seed if operator_seed is None else operator_seed)
@@ -108,6 +108,7 @@ def run_scripted_episode(
                     contacts.add("/".join(sorted(world.model.geom(g).name for g in pair)))
 
         success = expert.drive(session, settle_s=SETTLE_S, every_10ms=check)
+        session.finish()
         n = session.step_index
         episode_id = None
         if recorder is not None:

@@ -5,10 +5,13 @@ Per physics step (1 ms of simulated time, the clock):
   every 1 ms  the bridge emits a slave command              -> sink.add_slave_command (1 kHz)
               physics steps; the slave's state is read      -> sink.add_slave_state   (1 kHz)
   at 30 Hz    the three views are rendered (if a rig)        -> sink.add_camera_frames
+              (with a `RenderThread` one camera period later, still stamped with their own t)
   at 10 Hz    the previous action label is completed        -> sink.add_action
 Timestamps are simulated time from the episode start, on the 1 ms / 2 ms grids. `run(seconds)`
 runs as fast as the machine allows (batch); `run(seconds, paced=True)` keeps pace with the wall
-clock (interactive). The rates are the same either way.
+clock (interactive). The rates are the same either way. A batch session given a `RenderThread`
+renders each frame on that thread while it steps on; call `finish()` at the end so the last
+frame reaches the sink.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import time
 import numpy as np
 
 from policy.safety.panda import end_effector
+from studio.sim.render_thread import RenderThread
 from studio.sim.scene import World
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.actions import ee_delta_action
@@ -34,7 +38,11 @@ class TeleopSession:
     """Drives `world` from operator targets. Not thread-safe: the physics thread owns it."""
 
     def __init__(
-        self, world: World, *, sink: TeleopSink | None = None, sensors: SensorRig | None = None
+        self,
+        world: World,
+        *,
+        sink: TeleopSink | None = None,
+        sensors: SensorRig | RenderThread | None = None,
     ):
         self.world = world
         self.sink = sink
@@ -96,14 +104,29 @@ class TeleopSession:
         self._label_pose, self._label_gripper = pose, self.master.gripper_closed
 
     def _render(self, t_ns: int) -> None:
-        assert self.sensors is not None
-        frames = self.sensors.render(self.world.data, self._frame_index)
+        sensors = self.sensors
+        if self.sink is not None:
+            self.sink.add_transforms(t_ns, {"slave_ee": self.T_base_slave_tcp()})
+        if isinstance(sensors, RenderThread):
+            self._deliver(sensors.submit(self.world.data, self._frame_index, t_ns))
+        else:
+            assert sensors is not None
+            self._deliver((t_ns, sensors.render(self.world.data, self._frame_index)))
         self._frame_index += 1
+
+    def _deliver(self, stamped: tuple[int, Frames] | None) -> None:
+        if stamped is None:
+            return
+        t_ns, frames = stamped
         self.last_frames = frames
         self.counts["frames"] += 1
         if self.sink is not None:
             offer_frames(self.sink, t_ns, frames)
-            self.sink.add_transforms(t_ns, {"slave_ee": self.T_base_slave_tcp()})
+
+    def finish(self) -> None:
+        """Hand out the frame still being rendered on a `RenderThread` (no-op otherwise)."""
+        if isinstance(self.sensors, RenderThread):
+            self._deliver(self.sensors.drain())
 
     def run(self, seconds: float, *, paced: bool = False) -> None:
         """Run `seconds` of simulated time (whole milliseconds)."""

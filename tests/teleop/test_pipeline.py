@@ -161,3 +161,40 @@ def test_ee_delta_round_trips():
     act = ee_delta_action(a, b, True)
     assert np.allclose(apply_ee_delta(a, act), b, atol=1e-9)
     assert act[6] == 1.0 and np.linalg.norm(act[3:6]) == pytest.approx(np.pi / 2)
+
+
+def _frames_of(sensors_cls):
+    from studio.teleop.scripted import expert_for
+
+    world = World(WorldConfig("buried", seed=3))  # a thermal field: rendering reads the state
+    sensors = sensors_cls(world)
+    try:
+        sink = MemorySink()
+        session = TeleopSession(world, sink=sink, sensors=sensors)
+        expert = expert_for(world, seed=3)
+        for _ in range(400):
+            if session.step_index % 2 == 0:
+                session.set_target(*expert.trajectory.sample(session.step_index * 1e-3))
+            session.step()
+        session.finish()
+        return sink
+    finally:
+        sensors.close()
+
+
+def test_frames_rendered_on_the_render_thread_equal_inline_ones_with_their_own_stamps():
+    from studio.sim.render_thread import RenderThread
+    from studio.sim.sensors import SensorRig
+
+    inline, threaded = _frames_of(SensorRig), _frames_of(RenderThread)
+    assert threaded.t["frames"] == inline.t["frames"]
+    assert len(inline.t["frames"]) == 12  # 30 Hz over 0.4 s, the last one drained by finish()
+    assert threaded.t["tf"] == inline.t["tf"]
+    moved = 0
+    for (a,), (b,) in zip(inline.data["frames"], threaded.data["frames"], strict=True):
+        assert a.keys() == b.keys()
+        for view in a:
+            assert np.array_equal(a[view], b[view]), view
+    for (a,), (b,) in zip(inline.data["frames"][:-1], inline.data["frames"][1:], strict=False):
+        moved += not np.array_equal(a["rgb"], b["rgb"])
+    assert moved >= 5  # the arm moves: a frame from the wrong state would differ
