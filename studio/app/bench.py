@@ -12,6 +12,12 @@ a gizmo drag would move it ("teleop", the issue's condition; its figures are the
 A third window repeats "teleop" with the page's 3D view set to "off" ("teleop_3d_off"): viser
 applies incoming messages, the panes included, once per drawn 3D frame, and a browser without a
 GPU draws a frame of the two arms in ~0.1-0.2 s, so that choice is what such a client needs.
+A fourth window ("teleop_gpu_pipeline") repeats "teleop" (3D view live) in a second Chromium
+that keeps its GPU pipeline, executed in software by SwiftShader (`--use-angle=swiftshader`
+instead of `--disable-gpu`): the page is composited the way a desktop browser with a GPU
+composites it. With `--disable-gpu` the compositor runs in software mode, which reads every
+WebGL frame back and makes the page's main thread wait for it (`CommandBufferHelper::Finish` in
+a Chromium trace), so nothing else on the page, the panes included, moves while a frame draws.
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
@@ -37,6 +43,11 @@ ARGS = [
     "--disable-component-update",
     "--disable-sync",
     "--no-first-run",
+]
+# The same browser with its GPU pipeline (GPU compositing, WebGL through ANGLE) run in software.
+GPU_PIPELINE_ARGS = [a for a in ARGS if a != "--disable-gpu"] + [
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
 ]
 # A pane update counts when its <img> has loaded a picture that differs from the one it showed
 # before (compared on a 32x32 thumbnail): the page re-creates an image's blob URL on unrelated
@@ -96,24 +107,10 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         try:
             with (
                 tempfile.TemporaryDirectory(prefix="bench-chromium-") as profile,
+                tempfile.TemporaryDirectory(prefix="bench-chromium-gpu-") as profile_gpu,
                 sync_playwright() as pw,
             ):
-                ctx = pw.chromium.launch_persistent_context(
-                    profile, executable_path=CHROMIUM, headless=True, args=ARGS
-                )
-                page = ctx.new_page()
-                page.set_default_timeout(120_000)
-
-                def on_ws(ws: Any) -> None:
-                    ws.on(
-                        "framereceived",
-                        lambda payload: received.__setitem__(0, received[0] + len(payload)),
-                    )
-
-                page.on("websocket", on_ws)
-                page.goto(f"http://127.0.0.1:{port}/")
-                page.get_by_text("RTF").first.wait_for()
-                time.sleep(3.0)  # meshes uploaded, streaming steady
+                page = _open(pw, profile, ARGS, port, received)
                 windows = {"idle": measure(app, page, received, window_s)}
                 moving = threading.Event()
                 mover = threading.Thread(target=_move_master, args=(app, moving), daemon=True)
@@ -123,10 +120,14 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                     app._set_view("off")  # the "3D view: off" choice of the page
                     time.sleep(2.0)
                     windows["teleop_3d_off"] = measure(app, page, received, window_s)
+                    page.context.close()
+                    app._set_view("live")
+                    page = _open(pw, profile_gpu, GPU_PIPELINE_ARGS, port, received)
+                    windows["teleop_gpu_pipeline"] = measure(app, page, received, window_s)
+                    page.context.close()
                 finally:
                     moving.set()
                     mover.join(timeout=5)
-                ctx.close()
         finally:
             app.state.stop.set()
             serving.join(timeout=60)
@@ -134,9 +135,29 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         **windows["teleop"],
         "idle": windows["idle"],
         "teleop_3d_off": windows["teleop_3d_off"],
-        "client": "Chromium (headless, software WebGL) via Playwright",
+        "teleop_gpu_pipeline": windows["teleop_gpu_pipeline"],
+        "client": "Chromium via Playwright (headless, --disable-gpu: software WebGL + compositing)",
+        "client_gpu_pipeline": "the same Chromium, GPU pipeline in software (SwiftShader)",
         "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
     }
+
+
+def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]) -> Any:
+    """A fresh Chromium with `args` on the studio's page, meshes uploaded and streaming."""
+    ctx = pw.chromium.launch_persistent_context(
+        profile, executable_path=CHROMIUM, headless=True, args=args
+    )
+    page = ctx.new_page()
+    page.set_default_timeout(120_000)
+
+    def on_ws(ws: Any) -> None:
+        ws.on("framereceived", lambda payload: received.__setitem__(0, received[0] + len(payload)))
+
+    page.on("websocket", on_ws)
+    page.goto(f"http://127.0.0.1:{port}/")
+    page.get_by_text("RTF").first.wait_for()
+    time.sleep(3.0)  # meshes uploaded, streaming steady
+    return page
 
 
 def _move_master(app: Any, stop: threading.Event) -> None:
