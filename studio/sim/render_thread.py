@@ -19,16 +19,14 @@ frame (a closed-loop policy rollout) renders synchronously with `SensorRig` inst
 
 from __future__ import annotations
 
-import logging
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import mujoco
+import numpy as np
 
 from studio.sim.scene import World
 from studio.sim.sensors import CameraModel, Frames, SensorConfig, SensorRig
-
-log = logging.getLogger(__name__)
 
 
 class RenderThread:
@@ -65,7 +63,7 @@ class RenderThread:
     def cameras(self) -> dict[str, CameraModel]:
         return self._pool.submit(self._rig.cameras).result()
 
-    def camera_pose(self, camera: str) -> Any:
+    def camera_pose(self, camera: str) -> np.ndarray:
         return self._pool.submit(self._rig.camera_pose, camera).result()
 
     def close(self) -> None:
