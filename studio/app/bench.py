@@ -18,6 +18,9 @@ instead of `--disable-gpu`): the page is composited the way a desktop browser wi
 composites it. With `--disable-gpu` the compositor runs in software mode, which reads every
 WebGL frame back and makes the page's main thread wait for it (`CommandBufferHelper::Finish` in
 a Chromium trace), so nothing else on the page, the panes included, moves while a frame draws.
+A fifth window ("teleop_gpu_pipeline_dpr05") opens that page as `/?fixedDpr=0.5` (viser's URL
+option for a fixed device-pixel ratio): a quarter of the pixels in each 3D frame, which is
+what a software renderer's frame time mostly follows.
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
@@ -124,6 +127,10 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                     app._set_view("live")
                     page = _open(pw, profile_gpu, GPU_PIPELINE_ARGS, port, received)
                     windows["teleop_gpu_pipeline"] = measure(app, page, received, window_s)
+                    page.goto(f"http://127.0.0.1:{port}/?fixedDpr=0.5")
+                    page.get_by_text("RTF").first.wait_for()
+                    time.sleep(3.0)
+                    windows["teleop_gpu_pipeline_dpr05"] = measure(app, page, received, window_s)
                     page.context.close()
                 finally:
                     moving.set()
@@ -136,6 +143,7 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         "idle": windows["idle"],
         "teleop_3d_off": windows["teleop_3d_off"],
         "teleop_gpu_pipeline": windows["teleop_gpu_pipeline"],
+        "teleop_gpu_pipeline_dpr05": windows["teleop_gpu_pipeline_dpr05"],
         "client": "Chromium via Playwright (headless, --disable-gpu: software WebGL + compositing)",
         "client_gpu_pipeline": "the same Chromium, GPU pipeline in software (SwiftShader)",
         "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
