@@ -49,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "
-        "Ctrl+C to stop)",
+        "Ctrl+C to stop)\n"
+        f"  a browser without a GPU: open http://{args.host}:{args.port}/?fixedDpr=0.5, or set "
+        "'3D view' to 'off' while teleoperating, to keep the live panes near the camera rate",
         flush=True,
     )
     try:
