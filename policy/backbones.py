@@ -4,6 +4,10 @@ Vision (`build_vision_backbone`), each mapping images to patch tokens
 `images: (N, 3, S, S)` float in [0, 1] -> `tokens: (N, T, out_dim)`:
 - `vit`: a small ViT trained with the head (the default; nothing pretrained is reachable offline).
 - `cnn`: a small strided CNN trained with the head, one token per cell of an S/8 grid.
+- `keypoints`: a small CNN with a spatial softmax (Levine et al. 2016, the observation encoder of
+  Diffusion Policy): `vision_keypoints` tokens per view, each the expected image coordinates of
+  one learned feature map plus the features pooled there, so "where the bright blob is" is a
+  number a token carries rather than a pattern the head must find among S/p x S/p patches.
 - `hf`: a pretrained vision tower from a local directory through `transformers` (e.g. SigLIP),
   frozen as in the paper; imported only when chosen.
 
@@ -96,6 +100,59 @@ class CNNBackbone(VisionBackbone):
         return self.net(images * 2.0 - 1.0).flatten(2).transpose(1, 2) + self.pos
 
 
+def spatial_softmax(logits: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`logits: (N, K, h * w)`, `pos: (h * w, 2)` cell coordinates -> the attention maps
+    `(N, K, h * w)` (softmax over cells) and their expected coordinates `(N, K, 2)`."""
+    maps = torch.softmax(logits, dim=-1)
+    return maps, maps @ pos
+
+
+class KeypointBackbone(VisionBackbone):
+    """Spatial-softmax keypoints. With `F = features(x): (N, C, h, w)` on an S/4 grid and
+    `A_k = softmax_{ij}(a_k(F) / tau)` the k-th attention map, token k is
+
+        z_k = W [sum_ij A_k(i,j) (u_j, v_i),  sum_ij A_k(i,j) F(:, i, j)] + e_k
+
+    with (u, v) in [-1, 1] image coordinates, e_k a learned keypoint embedding and tau learned."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        d, c = cfg.vision_dim, max(cfg.vision_dim // 2, 8)
+        self.out_dim, self.num_tokens = d, cfg.vision_keypoints
+        self.net = nn.Sequential(
+            nn.Conv2d(3, c // 2, 5, stride=2, padding=2),
+            nn.GroupNorm(1, c // 2),
+            nn.GELU(),
+            nn.Conv2d(c // 2, c, 3, stride=2, padding=1),
+            nn.GroupNorm(1, c),
+            nn.GELU(),
+            nn.Conv2d(c, c, 3, padding=1),
+            nn.GroupNorm(1, c),
+            nn.GELU(),
+        )
+        self.attend = nn.Conv2d(c, cfg.vision_keypoints, 1)
+        self.log_tau = nn.Parameter(torch.zeros(()))
+        self.out = nn.Linear(2 + c, d)
+        self.key_embed = nn.Parameter(torch.randn(1, cfg.vision_keypoints, d) * 0.02)
+        g = cfg.image_size // 4
+        lin = torch.linspace(-1.0, 1.0, g)
+        vs, us = torch.meshgrid(lin, lin, indexing="ij")
+        self.register_buffer("pos", torch.stack([us, vs], -1).view(g * g, 2), persistent=False)
+
+    def keypoints(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`(N, K, 2)` expected (u, v) in [-1, 1], `(N, K, C)` the features pooled there and
+        `(N, K, h, w)` the attention maps (h = w = S / 4; what the attention analysis draws)."""
+        feats = self.net(images * 2.0 - 1.0)  # (N, C, h, w)
+        logits = self.attend(feats).flatten(2) / self.log_tau.exp()  # (N, K, h * w)
+        maps, uv = spatial_softmax(logits, self.pos)
+        pooled = maps @ feats.flatten(2).transpose(1, 2)
+        return uv, pooled, maps.view(*maps.shape[:2], *feats.shape[2:])
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        uv, pooled, _ = self.keypoints(images)
+        return self.out(torch.cat([uv, pooled], dim=-1)) + self.key_embed
+
+
 class HFVisionBackbone(VisionBackbone):
     """A `transformers` vision tower loaded from a local directory, frozen (no gradients, eval)."""
 
@@ -156,6 +213,7 @@ def _image_stats(path: Path) -> tuple[list[float], list[float]]:
 _VISION: dict[str, Callable[[ModelConfig], VisionBackbone]] = {
     "vit": ViTBackbone,
     "cnn": CNNBackbone,
+    "keypoints": KeypointBackbone,
     "hf": HFVisionBackbone,
 }
 assert tuple(_VISION) == VISION_BACKBONES

@@ -29,7 +29,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "rgbtd": (RGB, THERMAL, DEPTH),
 }
 # Backbones by name; the builders (and their torch / transformers imports) live in backbones.py.
-VISION_BACKBONES: tuple[str, ...] = ("vit", "cnn", "hf")
+VISION_BACKBONES: tuple[str, ...] = ("vit", "cnn", "keypoints", "hf")
 TEXT_ENCODERS: tuple[str, ...] = ("minilm", "hash")
 
 OBS_IMAGE_SIZE = 224  # [px] the observation contract: three 224x224x3 uint8 views
@@ -64,6 +64,14 @@ class ModelConfig:
     vision_dim: int = 384
     vision_depth: int = 6
     vision_heads: int = 6
+    vision_keypoints: int = 16  # tokens per view of the `keypoints` backbone
+    # FiLM of the vision tokens by the prompt token (Perez et al. 2018, as RT-1 conditions its
+    # image encoder on the instruction): z <- z * (1 + gamma(p)) + beta(p) (policy/model.py).
+    prompt_film: bool = False
+    # Centre the frozen prompt embeddings on the mean of the training prompts' (set by the
+    # trainer, saved with the weights), as state and actions are standardised: the part the
+    # prompts share says nothing about which object to take; what is left tells them apart.
+    prompt_center: bool = False
     # Language: pooled sentence embedding -> one token.
     text_encoder: str = "minilm"
     text_dim: int = 384
@@ -94,6 +102,11 @@ class ModelConfig:
         if self.backbone == "vit" and self.image_size % self.patch_size:
             raise PolicyError(
                 f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}"
+            )
+        if self.backbone == "keypoints" and (self.image_size % 4 or self.vision_keypoints < 1):
+            raise PolicyError(
+                f"keypoints backbone needs image_size divisible by 4 and vision_keypoints >= 1, "
+                f"got {self.image_size}, {self.vision_keypoints}"
             )
         if self.backbone == "cnn" and self.image_size % 8:
             raise PolicyError(

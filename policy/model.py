@@ -14,8 +14,18 @@ block. Its norms (adaLN-Zero) are conditioned on the flow time and on the prompt
 so the instruction ("hot" or "cold") modulates every block directly instead of only being one
 key among 3 T + 1 in cross-attention: the choice of bottle is an interaction (an XOR) of the
 prompt with where the thermal view is bright, which a multiplicative gate expresses at once.
-`velocity(...,
-need_weights=True)` returns those cross-attention weights for the attention analysis.
+With `prompt_film`, the prompt also FiLMs the projected vision tokens before the DiT sees them,
+
+    z_i <- z_i * (1 + gamma(p)) + beta(p),    (gamma, beta) = W_f LayerNorm(p),  W_f ~ N(0, 1/D)
+
+so a token that says "bright blob on the left" can read "target on the left" under one prompt
+and "target on the right" under the other. W_f is not zero-initialised (RT-1's FiLM layers are):
+with balanced data neither the image nor the prompt alone predicts the side, only their product
+does, and from a zero start that product gets no gradient; at unit gain the two prompts' gammas
+differ by O(1) per channel from the first step. (Measured, docs/training.md: that alone did not
+make the cpu preset learn the choice within 500 steps.)
+`velocity(..., need_weights=True)` returns those cross-attention weights for the attention
+analysis.
 """
 
 from __future__ import annotations
@@ -115,6 +125,7 @@ class VLAModel(nn.Module):
     """Vision-language encoder + DiT flow-matching action head for one modality variant."""
 
     view_mask: torch.Tensor
+    text_mean: torch.Tensor  # with prompt_center only
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
@@ -129,6 +140,14 @@ class VLAModel(nn.Module):
         self.pos = nn.Parameter(torch.randn(1, cfg.horizon + 1, D) * 0.02)
         self.time_mlp = nn.Sequential(nn.Linear(D, D), nn.SiLU(), nn.Linear(D, D))
         self.prompt_cond = nn.Linear(D, D)  # W_p: the prompt token into the adaLN condition
+        if cfg.prompt_center:  # the training prompts' mean embedding (policy/train.py sets it)
+            self.register_buffer("text_mean", torch.zeros(cfg.text_dim))
+        self.film: nn.Sequential | None = None
+        if cfg.prompt_film:  # W_f: FiLM of the vision tokens by the prompt; init: see above
+            film = nn.Linear(D, 2 * D)
+            nn.init.normal_(film.weight, std=D**-0.5)
+            nn.init.zeros_(film.bias)
+            self.film = nn.Sequential(nn.LayerNorm(D, elementwise_affine=False), film)
         self.blocks = nn.ModuleList(
             DiTBlock(D, cfg.dit_heads, cfg.mlp_ratio) for _ in range(cfg.dit_depth)
         )
@@ -170,7 +189,13 @@ class VLAModel(nn.Module):
     def context(self, vision: torch.Tensor, text: torch.Tensor, state: torch.Tensor) -> Context:
         """The context from projected vision tokens `(B, 3 T, D)`, text `(B, text_dim)` and the
         normalised state `(B, state_dim)`."""
-        prompt = self.text_proj(text.float())  # (B, D)
+        text = text.float()
+        if self.cfg.prompt_center:
+            text = text - self.text_mean
+        prompt = self.text_proj(text)  # (B, D)
+        if self.film is not None:
+            gamma, beta = self.film(prompt).chunk(2, dim=-1)
+            vision = vision * (1.0 + gamma[:, None]) + beta[:, None]
         return Context(
             torch.cat([vision, prompt[:, None]], dim=1),
             self.state_enc(state.float())[:, None],

@@ -150,6 +150,8 @@ def train(
         low = source.low_dim()
         state_norm, action_norm = Normalizer.fit(low.states), Normalizer.fit(low.actions)
     prompts.add(source.prompts())
+    if mcfg.prompt_center and resume is None:
+        model.text_mean.copy_(prompts.get(source.prompts()).mean(dim=0))
     model.to(dev).train()
     params = model.trainable_parameters()
     opt = torch.optim.AdamW(

@@ -34,7 +34,19 @@ def register(sub: Any) -> None:
         help="fraction of each batch from the first --early-steps samples of episodes",
     )
     p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
-    p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn or hf")
+    p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
+    p.add_argument(
+        "--prompt-film",
+        default=None,
+        action=argparse.BooleanOptionalAction,
+        help="FiLM the vision tokens by the prompt (preset default)",
+    )
+    p.add_argument(
+        "--prompt-center",
+        default=None,
+        action=argparse.BooleanOptionalAction,
+        help="centre prompt embeddings on the training prompts' mean (preset default)",
+    )
     p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
     p.set_defaults(func=run)
 
@@ -47,6 +59,10 @@ def run(args: argparse.Namespace) -> int:
     model: dict[str, Any] = {"variant": args.variant}
     if args.backbone is not None:
         model["backbone"] = args.backbone
+    if args.prompt_film is not None:
+        model["prompt_film"] = args.prompt_film
+    if args.prompt_center is not None:
+        model["prompt_center"] = args.prompt_center
     if args.backbone_path is not None:
         model["backbone_path"] = args.backbone_path
     given = (

@@ -8,7 +8,9 @@ Per episode (hot_cold, seed k, the evaluation layout, the initial observation), 
     att_i  = mean over Euler steps, DiT blocks, heads and queries of the cross-attention to
              thermal token i
     p_i    = cam_i att_i / sum_j cam_j att_j     (att alone where Grad-CAM is all zero)
-and on the thermal view's patch grid (T = g x g):
+and on the thermal view's patch grid (T = g x g; for the `keypoints` backbone, whose T tokens are
+spatial-softmax keypoints, on its S/4 grid as p = sum_k cam_k att_k A_k / sum(...), A_k the
+k-th keypoint's attention map):
     E      = -sum_i p_i log p_i / log T          normalised entropy (lower: more concentrated)
     r      = Pearson(p, mean LWIR temperature per patch)
     mass   = sum of p over patches that overlap the hot bottle, next to the same patches' share
@@ -89,14 +91,19 @@ def attention_map(
     model, cfg = policy.model, policy.config.model
     images, text, state = policy._inputs(observation)  # the policy's own resize / normalising
     T = model.backbone.num_tokens
+    keypoints = getattr(model.backbone, "keypoints", None)  # tokens are keypoints, not patches
     g = int(round(T**0.5))
-    if g * g != T:
+    if keypoints is None and g * g != T:
         raise StudioError(f"the vision encoder's {T} tokens are not a square patch grid")
     layout = model.token_layout
+    thermal = list(layout).index("thermal")
     gen = torch.Generator(device=images.device).manual_seed(seed)
     noise = torch.randn((1, cfg.horizon, cfg.action_dim), generator=gen, device=images.device)
     with torch.enable_grad():
         pixels = images.float().div(255.0) * model.view_mask
+        kp_maps = None
+        if keypoints is not None:
+            kp_maps = keypoints(pixels.flatten(0, 1)[thermal : thermal + 1])[2][0].detach()
         z = model.backbone(pixels.flatten(0, 1)).detach().requires_grad_(True)  # (3, T, Dv)
         tokens = z.view(1, images.shape[1], T, -1) + model.view_embed
         vision = model.vision_proj(tokens.flatten(1, 2))
@@ -114,7 +121,6 @@ def attention_map(
             x = x + dt * velocity(x, torch.full((1,), k * dt, device=x.device)).float()
         chunk = x
         chunk[0, 0, :3].norm().backward()
-    thermal = list(layout).index("thermal")
     grad, act = z.grad[thermal], z[thermal].detach()  # (T, Dv)
     cam = torch.relu(act @ grad.mean(0)).numpy()
     att = torch.stack(weights).mean(dim=(0, 1, 2, 3)).detach().numpy()  # (L,)
@@ -123,6 +129,8 @@ def attention_map(
     p = cam * att_t
     if not p.sum() > 0:
         p = att_t
+    if kp_maps is not None:  # (K, h, w): each keypoint's weight spread over where it looks
+        p, g = np.tensordot(p, kp_maps.numpy(), axes=1).ravel(), kp_maps.shape[-1]
     return (p / p.sum()).reshape(g, g), share
 
 

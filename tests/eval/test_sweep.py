@@ -223,3 +223,19 @@ def test_the_report_counts_buried_trials_that_located_the_target(tmp_path):
     (cell,) = doc["cells"]
     assert (cell["located"], cell["approach_median_m"]) == (2, 0.07)
     assert "| dim | off | rgb | 4 | 2/4 (50%) |" in (tmp_path / "results.md").read_text()
+
+
+def test_attention_map_of_a_keypoint_encoder_lies_on_its_feature_grid(tmp_path):
+    from policy.inference import Policy
+    from studio.eval.attention import attention_map
+
+    model = {"variant": "rgbt", "text_encoder": "hash", "backbone": "keypoints"}
+    cfg = preset("tiny", model=model, steps=2)
+    train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), tmp_path / "kp", device="cpu")
+    policy = Policy.load(tmp_path / "kp")
+    sample = SyntheticEpisodes(1, horizon=cfg.model.horizon)[0]
+    obs = {**sample.views, "prompt": sample.prompt, "state": sample.state}
+    p, share = attention_map(policy, obs, seed=0)
+    g = cfg.model.image_size // 4  # the spatial softmax's grid, not sqrt(16 keypoints) = 4
+    assert p.shape == (g, g) and p.min() >= 0 and p.sum() == pytest.approx(1.0)
+    assert sum(share.values()) == pytest.approx(1.0, abs=1e-3)

@@ -7,8 +7,8 @@ import dataclasses
 import pytest
 import torch
 
-from policy.backbones import PromptCache
-from policy.config import PRESETS, VARIANTS, ModelConfig, PolicyError, preset
+from policy.backbones import PromptCache, spatial_softmax
+from policy.config import PRESETS, VARIANTS, ModelConfig, PolicyError, RunConfig, preset
 from policy.data import Normalizer, SyntheticEpisodes, collate
 from policy.model import VLAModel
 
@@ -154,3 +154,75 @@ def test_the_prompt_conditions_the_dit_norms_not_only_cross_attention():
     v_other, _ = model.velocity(ctx._replace(prompt=other), x, t)  # same cross-attention keys
     v_none, _ = model.velocity(ctx._replace(prompt=None), x, t)
     assert not torch.allclose(v, v_other, atol=1e-4) and not torch.allclose(v, v_none, atol=1e-4)
+
+
+def test_keypoint_backbone_gives_vision_keypoints_tokens_per_view():
+    model = _model(backbone="keypoints", vision_keypoints=5)
+    ctx = model.encode(*_inputs())
+    assert model.backbone.num_tokens == 5
+    assert ctx.tokens.shape == (2, 3 * 5 + 1, TINY.dit_dim)
+    assert model.token_layout["thermal"] == slice(5, 10)
+
+
+def test_spatial_softmax_returns_the_expected_cell_coordinates():
+    lin = torch.linspace(-1.0, 1.0, 4)
+    vs, us = torch.meshgrid(lin, lin, indexing="ij")
+    pos = torch.stack([us, vs], -1).view(16, 2)
+    logits = torch.zeros(1, 2, 16)
+    logits[0, 0, 4 * 1 + 3] = 50.0  # row 1, column 3: right, upper half
+    maps, uv = spatial_softmax(logits, pos)
+    assert torch.allclose(maps.sum(-1), torch.ones(1, 2))
+    assert torch.allclose(uv[0, 0], torch.tensor([1.0, -1.0 / 3.0]), atol=1e-4)
+    assert torch.allclose(uv[0, 1], torch.zeros(2), atol=1e-6)  # uniform map: the centre
+
+
+def test_keypoints_follow_a_bright_spot_across_the_image():
+    torch.manual_seed(0)
+    backbone = VLAModel(dataclasses.replace(TINY, backbone="keypoints")).backbone
+    c = backbone.attend.in_channels
+    brightness = torch.nn.Conv2d(3, c, 4, stride=4)  # each channel: the mean of a 4x4 block
+    torch.nn.init.constant_(brightness.weight, 1.0 / 48)
+    torch.nn.init.zeros_(brightness.bias)
+    backbone.net = brightness
+    with torch.no_grad():
+        backbone.attend.weight.fill_(1.0)
+        backbone.attend.bias.zero_()
+        backbone.log_tau.fill_(-4.0)
+    S = TINY.image_size
+    images = torch.zeros(2, 3, S, S)
+    images[0, :, 4:8, 20:24] = 1.0  # upper right
+    images[1, :, 24:28, 4:8] = 1.0  # lower left
+    uv, pooled, maps = backbone.keypoints(images)
+    assert maps.shape == (2, backbone.num_tokens, S // 4, S // 4)
+    cell = torch.linspace(-1.0, 1.0, S // 4)  # (u, v): x to the right, y down, in [-1, 1]
+    assert torch.allclose(uv[0], torch.stack([cell[5], cell[1]]).expand_as(uv[0]), atol=1e-3)
+    assert torch.allclose(uv[1], torch.stack([cell[1], cell[6]]).expand_as(uv[1]), atol=1e-3)
+    assert pooled.shape == (2, backbone.num_tokens, c)
+
+
+def test_prompt_film_lets_the_prompt_gate_vision_tokens_from_the_first_step():
+    plain, film = _model(), _model(prompt_film=True)
+    images, text, state = _inputs()
+    other = -text  # two prompts on either side of their mean, as prompt_center makes them
+    vision = slice(film.token_layout["rgb"].start, film.token_layout["depth"].stop)
+    assert torch.equal(  # without FiLM the prompt is one token apart from the vision tokens
+        plain.encode(images, other, state).tokens[:, vision],
+        plain.encode(images, text, state).tokens[:, vision],
+    )
+    assert film.film is not None
+    with torch.no_grad():
+        gains = [film.film(film.text_proj(t))[:, : TINY.dit_dim] for t in (text, other)]
+    # the gains of the two prompts differ by O(1) at initialisation, so "bright on the left"
+    # x prompt is a feature the head can read at once rather than an XOR it must discover
+    assert (gains[0] - gains[1]).abs().mean() > 0.3
+    moved = film.encode(images, other, state).tokens[:, vision]
+    assert not torch.allclose(moved, film.encode(images, text, state).tokens[:, vision])
+
+
+def test_a_run_config_saved_before_keypoints_and_film_still_loads():
+    data = PRESETS["cpu"].to_dict()
+    for key in ("vision_keypoints", "prompt_film"):
+        del data["model"][key]
+    data["model"]["backbone"] = "vit"
+    cfg = RunConfig.from_dict(data)
+    assert cfg.model.backbone == "vit" and cfg.model.prompt_film is False

@@ -175,3 +175,29 @@ def test_early_frac_draws_that_share_of_each_batch_from_episode_starts(tmp_path)
     assert (steps >= 2).any()  # the rest is uniform over all samples
     with pytest.raises(PolicyError, match="early_frac"):
         TrainConfig(early_frac=1.5)
+
+
+def test_prompt_center_stores_the_training_prompts_mean_so_two_prompts_become_opposite(tmp_path):
+    model = {"prompt_center": True, "prompt_film": True}
+    cfg = preset("tiny", model=model, steps=4, checkpoint_every=2)
+    source = SyntheticEpisodes(4, 6, horizon=cfg.model.horizon, seed=1)
+    assert len(source.prompts()) == 2
+    stop = threading.Event()
+    train(
+        cfg,
+        source,
+        tmp_path,
+        device="cpu",
+        stop=stop,
+        on_event=lambda e: stop.set() if e["event"] == "checkpoint" else None,
+    )
+    policy = Policy.load(tmp_path)
+    text = policy.prompts.get(source.prompts())
+    mean = policy.model.text_mean
+    assert torch.allclose(mean, text.mean(dim=0))
+    assert torch.allclose(text[0] - mean, -(text[1] - mean))
+    assert torch.equal(load_checkpoint(tmp_path)["model"]["text_mean"], mean)
+    one_prompt = SyntheticEpisodes(1, 6, horizon=cfg.model.horizon)
+    train(cfg, one_prompt, tmp_path, device="cpu")  # a resume keeps the saved mean
+    assert load_checkpoint(tmp_path)["step"] == 4
+    assert torch.equal(Policy.load(tmp_path).model.text_mean, mean)
