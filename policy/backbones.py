@@ -22,6 +22,7 @@ import functools
 import hashlib
 import json
 import logging
+import math
 import os
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -130,8 +131,9 @@ class KeypointBackbone(VisionBackbone):
             nn.GroupNorm(1, c),
             nn.GELU(),
         )
+        self.channels = c
         self.attend = nn.Conv2d(c, cfg.vision_keypoints, 1)
-        self.log_tau = nn.Parameter(torch.zeros(()))
+        self.log_tau = nn.Parameter(torch.tensor(math.log(cfg.keypoint_temperature)))
         self.out = nn.Linear(2 + c, d)
         self.key_embed = nn.Parameter(torch.randn(1, cfg.vision_keypoints, d) * 0.02)
         g = cfg.image_size // 4
@@ -139,17 +141,22 @@ class KeypointBackbone(VisionBackbone):
         vs, us = torch.meshgrid(lin, lin, indexing="ij")
         self.register_buffer("pos", torch.stack([us, vs], -1).view(g * g, 2), persistent=False)
 
-    def keypoints(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def keypoints(
+        self, images: torch.Tensor, gain: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """`(N, K, 2)` expected (u, v) in [-1, 1], `(N, K, C)` the features pooled there and
-        `(N, K, h, w)` the attention maps (h = w = S / 4; what the attention analysis draws)."""
+        `(N, K, h, w)` the attention maps (h = w = S / 4; what the attention analysis draws).
+        `gain: (N, C)`, if given, scales the feature channels the maps are computed from
+        (`a_k(F * (1 + gain))`): where each keypoint looks then depends on, e.g., the prompt."""
         feats = self.net(images * 2.0 - 1.0)  # (N, C, h, w)
-        logits = self.attend(feats).flatten(2) / self.log_tau.exp()  # (N, K, h * w)
+        where = feats if gain is None else feats * (1.0 + gain[:, :, None, None])
+        logits = self.attend(where).flatten(2) / self.log_tau.exp()  # (N, K, h * w)
         maps, uv = spatial_softmax(logits, self.pos)
         pooled = maps @ feats.flatten(2).transpose(1, 2)
         return uv, pooled, maps.view(*maps.shape[:2], *feats.shape[2:])
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        uv, pooled, _ = self.keypoints(images)
+    def forward(self, images: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        uv, pooled, _ = self.keypoints(images, gain)
         return self.out(torch.cat([uv, pooled], dim=-1)) + self.key_embed
 
 

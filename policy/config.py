@@ -65,9 +65,14 @@ class ModelConfig:
     vision_depth: int = 6
     vision_heads: int = 6
     vision_keypoints: int = 16  # tokens per view of the `keypoints` backbone
+    keypoint_temperature: float = 1.0  # its spatial softmax's initial temperature (learned)
     # FiLM of the vision tokens by the prompt token (Perez et al. 2018, as RT-1 conditions its
     # image encoder on the instruction): z <- z * (1 + gamma(p)) + beta(p) (policy/model.py).
     prompt_film: bool = False
+    # `keypoints` backbone only: the prompt scales the feature channels its spatial softmax reads
+    # (a_k(F * (1 + gamma(p)))), so where each keypoint looks depends on the instruction and its
+    # coordinates can say "the prompted bottle is on the left" directly (policy/model.py).
+    prompt_keypoints: bool = False
     # Centre the frozen prompt embeddings on the mean of the training prompts' (set by the
     # trainer, saved with the weights), as state and actions are standardised: the part the
     # prompts share says nothing about which object to take; what is left tells them apart.
@@ -103,11 +108,17 @@ class ModelConfig:
             raise PolicyError(
                 f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}"
             )
+        if not self.keypoint_temperature > 0:
+            raise PolicyError(
+                f"keypoint_temperature must be > 0, got {self.keypoint_temperature!r}"
+            )
         if self.backbone == "keypoints" and (self.image_size % 4 or self.vision_keypoints < 1):
             raise PolicyError(
                 f"keypoints backbone needs image_size divisible by 4 and vision_keypoints >= 1, "
                 f"got {self.image_size}, {self.vision_keypoints}"
             )
+        if self.prompt_keypoints and self.backbone != "keypoints":
+            raise PolicyError(f"prompt_keypoints needs backbone 'keypoints', got {self.backbone!r}")
         if self.backbone == "cnn" and self.image_size % 8:
             raise PolicyError(
                 f"cnn backbone needs image_size divisible by 8, got {self.image_size}"
@@ -202,6 +213,10 @@ PRESETS: dict[str, RunConfig] = {
     "cpu": RunConfig(
         model=ModelConfig(
             image_size=64,
+            backbone="keypoints",
+            keypoint_temperature=0.1,
+            prompt_keypoints=True,
+            prompt_center=True,
             patch_size=8,
             vision_dim=128,
             vision_depth=2,
@@ -211,7 +226,13 @@ PRESETS: dict[str, RunConfig] = {
             dit_heads=4,
         ),
         train=TrainConfig(
-            steps=1500, batch_size=32, grad_accum=1, lr=1e-3, log_every=10, checkpoint_every=250
+            steps=1500,
+            batch_size=32,
+            grad_accum=1,
+            lr=1e-3,
+            log_every=10,
+            checkpoint_every=250,
+            early_frac=0.5,
         ),
     ),
     # For tests and smoke runs only: trains in seconds, learns little.

@@ -38,7 +38,7 @@ from torch import nn
 from torch.nn import functional as F  # noqa: N812
 
 from policy import flow
-from policy.backbones import build_vision_backbone
+from policy.backbones import KeypointBackbone, build_vision_backbone
 from policy.config import VIEW_KEYS, ModelConfig, PolicyError, view_mask
 
 
@@ -140,6 +140,16 @@ class VLAModel(nn.Module):
         self.pos = nn.Parameter(torch.randn(1, cfg.horizon + 1, D) * 0.02)
         self.time_mlp = nn.Sequential(nn.Linear(D, D), nn.SiLU(), nn.Linear(D, D))
         self.prompt_cond = nn.Linear(D, D)  # W_p: the prompt token into the adaLN condition
+        self.keypoint_gain: nn.Sequential | None = None
+        if cfg.prompt_keypoints:  # gamma(p): the prompt's gain on the keypoint encoder's channels
+            if not isinstance(self.backbone, KeypointBackbone):
+                raise PolicyError(
+                    f"prompt_keypoints needs backbone 'keypoints', got {cfg.backbone!r}"
+                )
+            gain = nn.Linear(D, self.backbone.channels)
+            nn.init.normal_(gain.weight, std=D**-0.5)
+            nn.init.zeros_(gain.bias)
+            self.keypoint_gain = nn.Sequential(nn.LayerNorm(D, elementwise_affine=False), gain)
         if cfg.prompt_center:  # the training prompts' mean embedding (policy/train.py sets it)
             self.register_buffer("text_mean", torch.zeros(cfg.text_dim))
         self.film: nn.Sequential | None = None
@@ -182,17 +192,30 @@ class VLAModel(nn.Module):
                 f"images must be (B, {len(VIEW_KEYS)}, 3, {S}, {S}), got {tuple(images.shape)}"
             )
         pixels = images.float().div(255.0) * self.view_mask
-        tokens = self.backbone(pixels.flatten(0, 1))  # (B * 3, T, Dv)
+        tokens = self.vision_tokens(pixels.flatten(0, 1), text)  # (B * 3, T, Dv)
         tokens = tokens.view(B, len(VIEW_KEYS), tokens.shape[1], -1) + self.view_embed
         return self.context(self.vision_proj(tokens.flatten(1, 2)), text, state)
+
+    def prompt_token(self, text: torch.Tensor) -> torch.Tensor:
+        """The projected prompt token `(B, D)` of text embeddings `(B, text_dim)`."""
+        text = text.float()
+        if self.cfg.prompt_center:
+            text = text - self.text_mean
+        return self.text_proj(text)
+
+    def vision_tokens(self, pixels: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """The backbone's tokens `(B * 3, T, Dv)` of `pixels: (B * 3, 3, S, S)` in [0, 1] (the
+        views of each sample in a row); with `prompt_keypoints`, where the keypoints look
+        depends on the sample's prompt `text: (B, text_dim)`."""
+        if self.keypoint_gain is None:
+            return self.backbone(pixels)
+        gain = self.keypoint_gain(self.prompt_token(text))
+        return self.backbone(pixels, gain.repeat_interleave(pixels.shape[0] // len(text), dim=0))
 
     def context(self, vision: torch.Tensor, text: torch.Tensor, state: torch.Tensor) -> Context:
         """The context from projected vision tokens `(B, 3 T, D)`, text `(B, text_dim)` and the
         normalised state `(B, state_dim)`."""
-        text = text.float()
-        if self.cfg.prompt_center:
-            text = text - self.text_mean
-        prompt = self.text_proj(text)  # (B, D)
+        prompt = self.prompt_token(text)  # (B, D)
         if self.film is not None:
             gamma, beta = self.film(prompt).chunk(2, dim=-1)
             vision = vision * (1.0 + gamma[:, None]) + beta[:, None]

@@ -42,6 +42,18 @@ def register(sub: Any) -> None:
         help="FiLM the vision tokens by the prompt (preset default)",
     )
     p.add_argument(
+        "--prompt-keypoints",
+        default=None,
+        action=argparse.BooleanOptionalAction,
+        help="keypoints backbone: the prompt steers where keypoints look (preset default)",
+    )
+    p.add_argument(
+        "--keypoint-temperature",
+        type=float,
+        default=None,
+        help="keypoints backbone: initial spatial-softmax temperature (preset default)",
+    )
+    p.add_argument(
         "--prompt-center",
         default=None,
         action=argparse.BooleanOptionalAction,
@@ -61,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         model["backbone"] = args.backbone
     if args.prompt_film is not None:
         model["prompt_film"] = args.prompt_film
+    if args.prompt_keypoints is not None:
+        model["prompt_keypoints"] = args.prompt_keypoints
+    if args.keypoint_temperature is not None:
+        model["keypoint_temperature"] = args.keypoint_temperature
     if args.prompt_center is not None:
         model["prompt_center"] = args.prompt_center
     if args.backbone_path is not None:

@@ -103,8 +103,11 @@ def attention_map(
         pixels = images.float().div(255.0) * model.view_mask
         kp_maps = None
         if keypoints is not None:
-            kp_maps = keypoints(pixels.flatten(0, 1)[thermal : thermal + 1])[2][0].detach()
-        z = model.backbone(pixels.flatten(0, 1)).detach().requires_grad_(True)  # (3, T, Dv)
+            gain = None
+            if model.keypoint_gain is not None:  # where it looks depends on the prompt
+                gain = model.keypoint_gain(model.prompt_token(text))
+            kp_maps = keypoints(pixels.flatten(0, 1)[thermal : thermal + 1], gain)[2][0].detach()
+        z = model.vision_tokens(pixels.flatten(0, 1), text).detach().requires_grad_(True)
         tokens = z.view(1, images.shape[1], T, -1) + model.view_embed
         vision = model.vision_proj(tokens.flatten(1, 2))
         ctx = model.context(vision, text, state)

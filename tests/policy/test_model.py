@@ -221,8 +221,46 @@ def test_prompt_film_lets_the_prompt_gate_vision_tokens_from_the_first_step():
 
 def test_a_run_config_saved_before_keypoints_and_film_still_loads():
     data = PRESETS["cpu"].to_dict()
-    for key in ("vision_keypoints", "prompt_film"):
+    new = ("vision_keypoints", "keypoint_temperature", "prompt_film", "prompt_keypoints")
+    for key in (*new, "prompt_center"):
         del data["model"][key]
     data["model"]["backbone"] = "vit"
     cfg = RunConfig.from_dict(data)
     assert cfg.model.backbone == "vit" and cfg.model.prompt_film is False
+    assert cfg.model.prompt_keypoints is False and cfg.model.prompt_center is False
+
+
+def test_prompt_keypoints_lets_the_prompt_steer_where_each_keypoint_looks():
+    model = _model(backbone="keypoints", prompt_keypoints=True)
+    images, text, state = _inputs()
+    assert model.keypoint_gain is not None
+    with torch.no_grad():
+        gains = [model.keypoint_gain(model.prompt_token(t)) for t in (text, -text)]
+        pixels = images[:1, 1].float() / 255.0
+        maps = [model.backbone.keypoints(pixels, g[:1])[2] for g in gains]
+        assert not torch.allclose(maps[0], maps[1])  # same image, other prompt: other maps
+        plain = _model(backbone="keypoints")
+        assert torch.equal(  # without it the prompt does not reach the vision tokens
+            plain.encode(images, text, state).tokens[:, :-1],
+            plain.encode(images, -text, state).tokens[:, :-1],
+        )
+
+
+def test_each_sample_keypoints_follow_its_own_prompt_in_a_batch():
+    model = _model(backbone="keypoints", prompt_keypoints=True, variant="rgbtd")
+    images, text, state = _inputs(B=3)
+    with torch.no_grad():
+        together = model.encode(images, text, state).tokens
+        alone = [
+            model.encode(images[i : i + 1], text[i : i + 1], state[i : i + 1]) for i in range(3)
+        ]
+    assert torch.allclose(together, torch.cat([c.tokens for c in alone]), atol=1e-5)
+
+
+def test_prompt_keypoints_needs_the_keypoints_backbone():
+    with pytest.raises(PolicyError, match="prompt_keypoints needs backbone 'keypoints', got 'vit'"):
+        ModelConfig(prompt_keypoints=True)
+    with pytest.raises(PolicyError, match="keypoint_temperature must be > 0, got 0.0"):
+        ModelConfig(keypoint_temperature=0.0)
+    backbone = _model(backbone="keypoints", keypoint_temperature=0.1).backbone
+    assert float(backbone.log_tau.exp()) == pytest.approx(0.1)
