@@ -23,7 +23,10 @@ and "target on the right" under the other. W_f is not zero-initialised (RT-1's F
 with balanced data neither the image nor the prompt alone predicts the side, only their product
 does, and from a zero start that product gets no gradient; at unit gain the two prompts' gammas
 differ by O(1) per channel from the first step. (Measured, docs/training.md: that alone did not
-make the cpu preset learn the choice within 500 steps.)
+make the cpu preset learn the choice within 500 steps: the prompt-only part of the FiLM swamps
+the product.) With `prompt_keypoints` (the cpu preset) the prompt instead scales the channels
+the keypoint encoder's spatial softmax reads (policy/backbones.py): a prompt-only shift cancels
+in the softmax, and the keypoints' coordinates say where the *prompted* object is.
 `velocity(..., need_weights=True)` returns those cross-attention weights for the attention
 analysis.
 """
