@@ -45,6 +45,7 @@ class TrainTab:
         self.preset = gui.add_dropdown("Preset", PRESETS, initial_value="cpu")
         self.steps = gui.add_number("Steps", initial_value=300, min=1, max=100_000, step=1)
         self.name = gui.add_text("Run name", initial_value="run1")
+        self.plan = gui.add_markdown(self._plan_text())
         self.start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
         self.cancel = gui.add_button("Cancel", disabled=True, icon=viser.Icon.PLAYER_STOP)
         self.bar = gui.add_progress_bar(0.0)
@@ -58,7 +59,19 @@ class TrainTab:
         )
         self._wire()
 
+    def _plan_text(self) -> str:
+        """What *Start training* will launch, as the server sees the inputs now."""
+        return (
+            f"Next run **{self.name.value}**: episodes {self.labels.value}, scenario "
+            f"{self.scenario.value}, {self.variant.value}, {self.preset.value}, "
+            f"{int(self.steps.value)} steps"
+        )
+
     def _wire(self) -> None:
+        inputs = (self.labels, self.scenario, self.variant, self.preset, self.steps, self.name)
+        for handle in inputs:
+            handle.on_update(lambda _: setattr(self.plan, "content", self._plan_text()))
+
         @self.start.on_click
         def _(e: Any) -> None:
             if not self.control.allowed(e):

@@ -145,7 +145,9 @@ def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
     name = text_input(page, "Run name")
     name.fill("tiny3")
     name.press("Enter")
-    time.sleep(0.5)
+    # The server's own summary of the inputs: the click must not overtake them (a busy
+    # software-WebGL page can deliver a debounced input after a later click).
+    wait_text(page, "Next run tiny3: episodes all, scenario any, rgbtd, tiny, 3 steps")
     page.get_by_role("button", name="Start training").click()  # type: ignore[attr-defined]
     wait_text(page, "done, step 3/3", timeout_s=240)
     assert any((data / "runs" / "tiny3" / "checkpoints").glob("*.pt"))
