@@ -17,6 +17,22 @@ VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")  # mirrors policy.config.VARIANTS (n
 PRESETS = ("cpu", "paper", "tiny")
 
 
+# Model switches `--X/--no-X` (unset: the preset's value) and every ModelConfig field the CLI sets.
+_MODEL_SWITCHES = (
+    ("--prompt-film", "FiLM the vision tokens by the prompt"),
+    ("--prompt-keypoints", "keypoints backbone: the prompt steers where keypoints look"),
+    ("--prompt-center", "centre prompt embeddings on the training prompts' mean"),
+)
+_MODEL_OVERRIDES = (
+    "backbone",
+    "prompt_film",
+    "prompt_keypoints",
+    "keypoint_temperature",
+    "prompt_center",
+    "backbone_path",
+)
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("train", help="fine-tune the policy; prints JSON-lines progress")
     p.add_argument("data", metavar="DATA_DIR", help="recorded episodes, or synthetic[:EPISODES]")
@@ -35,29 +51,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
-    p.add_argument(
-        "--prompt-film",
-        default=None,
-        action=argparse.BooleanOptionalAction,
-        help="FiLM the vision tokens by the prompt (preset default)",
-    )
-    p.add_argument(
-        "--prompt-keypoints",
-        default=None,
-        action=argparse.BooleanOptionalAction,
-        help="keypoints backbone: the prompt steers where keypoints look (preset default)",
-    )
+    for flag, what in _MODEL_SWITCHES:
+        switch = argparse.BooleanOptionalAction
+        p.add_argument(flag, default=None, action=switch, help=f"{what} (preset default)")
     p.add_argument(
         "--keypoint-temperature",
         type=float,
         default=None,
         help="keypoints backbone: initial spatial-softmax temperature (preset default)",
-    )
-    p.add_argument(
-        "--prompt-center",
-        default=None,
-        action=argparse.BooleanOptionalAction,
-        help="centre prompt embeddings on the training prompts' mean (preset default)",
     )
     p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
     p.set_defaults(func=run)
@@ -69,18 +70,9 @@ def run(args: argparse.Namespace) -> int:
     from policy.train import train
 
     model: dict[str, Any] = {"variant": args.variant}
-    if args.backbone is not None:
-        model["backbone"] = args.backbone
-    if args.prompt_film is not None:
-        model["prompt_film"] = args.prompt_film
-    if args.prompt_keypoints is not None:
-        model["prompt_keypoints"] = args.prompt_keypoints
-    if args.keypoint_temperature is not None:
-        model["keypoint_temperature"] = args.keypoint_temperature
-    if args.prompt_center is not None:
-        model["prompt_center"] = args.prompt_center
-    if args.backbone_path is not None:
-        model["backbone_path"] = args.backbone_path
+    for key in _MODEL_OVERRIDES:
+        if getattr(args, key) is not None:
+            model[key] = getattr(args, key)
     given = (
         ("steps", args.steps),
         ("seed", args.seed),

@@ -24,6 +24,18 @@ def test_train_command_prints_json_lines_and_resumes(tmp_path, capsys):
     assert again[0]["step"] == 3 and again[-1] == {"event": "done", "step": 3}
 
 
+def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_path, capsys):
+    out = tmp_path / "kp"
+    argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--out", str(out)]
+    flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
+    assert main([*argv, *flags, "--prompt-film", "--device", "cpu"]) == 0
+    capsys.readouterr()
+    model = json.loads((out / "config.json").read_text())["model"]
+    assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
+    assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
+    assert model["prompt_center"] is False  # not given: the tiny preset's value
+
+
 def test_train_command_rejects_bad_input_with_exit_2(tmp_path, capsys):
     base = ["train", "synthetic:2", "--out", str(tmp_path / "r")]
     assert main([*base, "--steps", "0", "--preset", "tiny"]) == 2
