@@ -1,26 +1,25 @@
 """`safenight bench studio --json`: what a connected browser sees while the studio streams.
 
 Starts the studio in this process (a temporary data directory, a free port, hot_cold), opens
-the page in Debian's Chromium through Playwright, and measures over two windows, one with the
-bench still ("idle") and one while the master's target moves along a 4 cm circle at 0.5 Hz as
-a gizmo drag would move it ("teleop", the issue's condition; its figures are the top-level ones):
+the page in Debian's Chromium through Playwright (headless, `--disable-gpu`: software WebGL and
+compositing, the issue's client), and measures over windows, one with the bench still ("idle")
+and one while the master's target moves along a 4 cm circle at 0.5 Hz as a gizmo drag would
+move it ("teleop", the issue's condition; its figures are the top-level ones):
 - pane_fps: new pictures per second each live pane's <img> loaded in the browser (the slowest;
-  a picture counts once, however often the page re-creates its URL);
-- ws_bytes_per_s: websocket payload bytes per second received by the browser;
+  a picture counts once, however often the page re-creates its URL). The panes are frames fed
+  by the pane stream (`pane_stream.py`) in a renderer process of their own;
+- view_fps: frames per second the page's main thread drew (requestAnimationFrame callbacks; in
+  this browser each one waits for the 3D frame);
+- ws_bytes_per_s: websocket payload bytes per second received by the page (viser's messages);
+- pane_bytes_per_s: JPEG bytes per second the pane stream served;
 - rtf: simulated / wall time of the physics thread over the window;
 - sensor_fps: frames the sensor thread rendered per second (server side).
-A third window repeats "teleop" with the page's 3D view set to "off" ("teleop_3d_off"): viser
-applies incoming messages, the panes included, once per drawn 3D frame, and a browser without a
-GPU draws a frame of the two arms in ~0.1-0.2 s, so that choice is what such a client needs.
-A fourth window ("teleop_gpu_pipeline") repeats "teleop" (3D view live) in a second Chromium
-that keeps its GPU pipeline, executed in software by SwiftShader (`--use-angle=swiftshader`
-instead of `--disable-gpu`): the page is composited the way a desktop browser with a GPU
-composites it. With `--disable-gpu` the compositor runs in software mode, which reads every
-WebGL frame back and makes the page's main thread wait for it (`CommandBufferHelper::Finish` in
-a Chromium trace), so nothing else on the page, the panes included, moves while a frame draws.
-A fifth window ("teleop_gpu_pipeline_dpr05") opens that page as `/?fixedDpr=0.5` (viser's URL
-option for a fixed device-pixel ratio): a quarter of the pixels in each 3D frame, which is
-what a software renderer's frame time mostly follows.
+More windows, the master moving in each: "teleop_3d_off" (the page's "3D view: off" choice),
+"teleop_dpr05" (the page opened as `/?fixedDpr=0.5`, viser's fixed device-pixel ratio: a
+quarter of the pixels in each 3D frame, which a software renderer's frame time follows), and
+"teleop_gpu_pipeline" (a Chromium that keeps its GPU pipeline, run in software by SwiftShader,
+`--use-angle=swiftshader` instead of `--disable-gpu`: composited as a desktop browser with a
+GPU composites).
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
@@ -82,6 +81,13 @@ COUNT_PANE_UPDATES = """() => {
   }}).observe(document.body, {attributes: true, attributeFilter: ['src'], subtree: true});
 }"""
 READ_COUNTS = "() => Array.from(window.__paneUpdates.values()).sort((a, b) => b - a)"
+COUNT_VIEW_FRAMES = """() => {
+  window.__viewFrames = 0;
+  if (window.__viewCounting) return;
+  window.__viewCounting = true;
+  const tick = () => { window.__viewFrames++; requestAnimationFrame(tick); };
+  requestAnimationFrame(tick);
+}"""
 
 
 def _free_port() -> int:
@@ -123,14 +129,12 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                     app._set_view("off")  # the "3D view: off" choice of the page
                     time.sleep(2.0)
                     windows["teleop_3d_off"] = measure(app, page, received, window_s)
-                    page.context.close()
                     app._set_view("live")
+                    _goto(page, port, "/?fixedDpr=0.5")
+                    windows["teleop_dpr05"] = measure(app, page, received, window_s)
+                    page.context.close()
                     page = _open(pw, profile_gpu, GPU_PIPELINE_ARGS, port, received)
                     windows["teleop_gpu_pipeline"] = measure(app, page, received, window_s)
-                    page.goto(f"http://127.0.0.1:{port}/?fixedDpr=0.5")
-                    page.get_by_text("RTF").first.wait_for()
-                    time.sleep(3.0)
-                    windows["teleop_gpu_pipeline_dpr05"] = measure(app, page, received, window_s)
                     page.context.close()
                 finally:
                     moving.set()
@@ -142,8 +146,8 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         **windows["teleop"],
         "idle": windows["idle"],
         "teleop_3d_off": windows["teleop_3d_off"],
+        "teleop_dpr05": windows["teleop_dpr05"],
         "teleop_gpu_pipeline": windows["teleop_gpu_pipeline"],
-        "teleop_gpu_pipeline_dpr05": windows["teleop_gpu_pipeline_dpr05"],
         "client": "Chromium via Playwright (headless, --disable-gpu: software WebGL + compositing)",
         "client_gpu_pipeline": "the same Chromium, GPU pipeline in software (SwiftShader)",
         "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
@@ -162,10 +166,35 @@ def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]
         ws.on("framereceived", lambda payload: received.__setitem__(0, received[0] + len(payload)))
 
     page.on("websocket", on_ws)
-    page.goto(f"http://127.0.0.1:{port}/")
-    page.get_by_text("RTF").first.wait_for()
-    time.sleep(3.0)  # meshes uploaded, streaming steady
+    _goto(page, port, "/")
     return page
+
+
+def _goto(page: Any, port: int, path: str) -> None:
+    """Load the page, wait for the status bar and the three pane frames, let streaming settle."""
+    page.goto(f"http://127.0.0.1:{port}{path}")
+    page.get_by_text("RTF").first.wait_for()
+    deadline = time.monotonic() + 60
+    while len(pane_frames(page)) < 3:
+        if time.monotonic() > deadline:
+            raise StudioError("bench studio: the page's three pane frames did not load in 60 s")
+        time.sleep(0.2)
+    time.sleep(3.0)  # meshes uploaded, streaming steady
+
+
+def pane_frames(page: Any) -> list[Any]:
+    """The page's pane frames (`pane_stream.py`), once forwarded to the pane stream (Playwright
+    keeps reporting a forwarded srcdoc frame's url as about:srcdoc, so ask the frame)."""
+    found = []
+    for f in page.frames:
+        if f is page.main_frame:
+            continue
+        try:
+            if f.evaluate("() => location.pathname").startswith("/pane/"):
+                found.append(f)
+        except Exception:  # a frame detached or navigating meanwhile
+            continue
+    return found
 
 
 def _move_master(app: Any, stop: threading.Event) -> None:
@@ -182,8 +211,12 @@ def _move_master(app: Any, stop: threading.Event) -> None:
 
 
 def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[str, Any]:
-    page.evaluate(COUNT_PANE_UPDATES)
+    frames = pane_frames(page)
+    for f in frames:
+        f.evaluate(COUNT_PANE_UPDATES)
+    page.evaluate(COUNT_VIEW_FRAMES)
     bytes0, frames0 = received[0], app.sensors.frames_rendered
+    served0 = app.panes.bytes_served
     with app.state.lock:
         step0 = app.physics.session.step_index
     t0 = time.perf_counter()
@@ -191,13 +224,17 @@ def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[s
     wall = time.perf_counter() - t0
     with app.state.lock:
         step1 = app.physics.session.step_index
-    counts = page.evaluate(READ_COUNTS)
+    view = page.evaluate("() => window.__viewFrames")
+    counts = [c for f in frames for c in f.evaluate(READ_COUNTS)]
     bytes1, frames1 = received[0], app.sensors.frames_rendered
+    served1 = app.panes.bytes_served
     panes = sorted(counts, reverse=True)[:3]
     return {
         "pane_fps": round(min(panes) / wall, 2) if len(panes) == 3 else 0.0,
         "pane_fps_each": [round(c / wall, 2) for c in panes],
+        "view_fps": round(view / wall, 2),
         "ws_bytes_per_s": round((bytes1 - bytes0) / wall),
+        "pane_bytes_per_s": round((served1 - served0) / wall),
         "rtf": round((step1 - step0) * 1e-3 / wall, 3),
         "sensor_fps": round((frames1 - frames0) / wall, 2),
         "window_s": round(wall, 1),

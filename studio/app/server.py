@@ -2,7 +2,8 @@
 
 Threads (../shared/ARCHITECTURE.md, "Threads"): the physics thread owns `World.data` and steps
 1 kHz paced to the wall clock (`physics.py`); the sensor thread renders from snapshots and
-streams the panes (`streaming.py`); viser's callbacks only change requested state; the main
+streams the panes (`streaming.py`, `pane_stream.py`: their own HTTP port, by default viser's
+port + 1, outside viser's message queue); viser's callbacks only change requested state; the main
 thread (`serve_forever`) shows notifications and the status bar, and on exit (Ctrl-C, SIGTERM)
 finalises an open recording, stops training children and rollouts, and closes the server.
 Tabs: `teleop_tab.py`, `dataset_tab.py`, `train_tab.py`, `replay_tab.py`.
@@ -21,13 +22,14 @@ from recorder import Recorder, RecorderConfig
 from studio.app.control import Control, notify, set_value
 from studio.app.dataset_tab import DatasetTab
 from studio.app.live_scene import LiveScene
+from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir
 from studio.app.physics import PhysicsThread
 from studio.app.recording import LiveRecording
 from studio.app.replay_tab import ReplayTab
 from studio.app.state import StudioState
 from studio.app.streaming import PANE_HZ, SensorThread
-from studio.app.teleop_tab import TeleopTab
+from studio.app.teleop_tab import PANES, TeleopTab
 from studio.app.train_tab import TrainTab
 from studio.sim.scene import WorldConfig
 
@@ -46,6 +48,7 @@ class StudioServer:
         config: WorldConfig | None = None,
         data_dir: str | Path = "data",
         pane_hz: float = PANE_HZ,
+        pane_port: int | None = None,
     ):
         if host not in LOCAL_HOSTS:
             log.warning("serving on %s: the page has no authentication", host)
@@ -65,6 +68,9 @@ class StudioServer:
         self.server.scene.add_light_hemisphere(
             "/lights/fill", sky_color=(255, 255, 255), ground_color=(150, 150, 160), intensity=2.0
         )
+        if pane_port is None:
+            pane_port = port + 1 if 0 < port < 65535 else 0
+        self.panes = PaneStream(tuple(k for k, _ in PANES), host=host, port=pane_port)
         self.state = StudioState()
         self.control = Control(self.server)
         cfg = config or WorldConfig("hot_cold")
@@ -79,7 +85,7 @@ class StudioServer:
         self.view = gui.add_dropdown("3D view", VIEWS, initial_value="live")
         tabs = gui.add_tab_group()
         with tabs.add_tab("Teleop", viser.Icon.HAND_FINGER):
-            self.teleop = TeleopTab(self.server, self.state, self.control, cfg)
+            self.teleop = TeleopTab(self.server, self.state, self.control, cfg, self.panes)
         with tabs.add_tab("Dataset", viser.Icon.DATABASE):
             self.dataset = DatasetTab(self.server, self.state, self.control, self.data)
         with tabs.add_tab("Train", viser.Icon.BRAIN):
@@ -186,4 +192,5 @@ class StudioServer:
             if t.is_alive():
                 t.join(timeout=10)
         self.recording.close()
+        self.panes.close()
         self.server.stop()

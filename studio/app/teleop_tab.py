@@ -1,6 +1,9 @@
 """The Teleop tab: scenario pickers, the master's EE gizmo and joint sliders, the gripper,
 Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with legends.
 
+The panes are frames fed by `pane_stream.PaneStream`, outside viser's message queue (that
+module says why); the legends are viser HTML elements, refreshed every `LEGEND_EVERY_S`.
+
 Callbacks only change requested state (`StudioState.request_*`); the physics thread applies it.
 """
 
@@ -13,8 +16,9 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from studio.app.assets import legend_html
+from studio.app.assets import legend_html, style
 from studio.app.control import Control, set_value
+from studio.app.pane_stream import PaneStream
 from studio.app.paths import clean_text
 from studio.app.state import StudioState
 from studio.app.streaming import LiveFrame
@@ -39,9 +43,15 @@ def _T(wxyz: Any, position: Any) -> np.ndarray:
 
 class TeleopTab:
     def __init__(
-        self, server: viser.ViserServer, state: StudioState, control: Control, cfg: WorldConfig
+        self,
+        server: viser.ViserServer,
+        state: StudioState,
+        control: Control,
+        cfg: WorldConfig,
+        panes: PaneStream,
     ):
         self.server, self.state, self.control = server, state, control
+        self.stream = panes
         gui = server.gui
         cls = REGISTRY[cfg.scenario]
         with gui.add_folder("Scenario"):
@@ -64,11 +74,10 @@ class TeleopTab:
             ]
             self.read_joints = gui.add_button("Read the master's joints")
         with gui.add_folder("Cameras"):
-            empty = np.zeros((224, 224, 3), np.uint8)
             self.panes = {}
             self.legends = {}
             for key, label in PANES:
-                self.panes[key] = gui.add_image(empty, label=label, format="jpeg", jpeg_quality=80)
+                self.panes[key] = gui.add_html(self._pane_html(key, label, 1.0))
                 if key == "thermal":
                     self.legends[key] = gui.add_html(legend_html("iron", 20, 40, "°C", "LWIR"))
                 if key == "depth":
@@ -185,17 +194,25 @@ class TeleopTab:
         )
 
     # ---- live view (sensor thread) -----------------------------------------------------------
+    def _pane_html(self, key: str, label: str, aspect: float) -> str:
+        return f'{style()}<div class="sn-pane-label">{label}</div>' + self.stream.frame_html(
+            key, label, aspect
+        )
+
     def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
+        cam = cameras.get("rgb")
+        if cam is not None:
+            for key, label in PANES:
+                html = self._pane_html(key, label, cam.width / cam.height)
+                if self.panes[key].content != html:  # a new element reloads its frame
+                    self.panes[key].content = html
         self._master_qadr = np.array([world.model.joint(j).qposadr[0] for j in world.master.joints])
         for s, lo_hi in zip(self.joints, world.model.jnt_range[:7], strict=False):
             s.min, s.max = float(lo_hi[0]), float(lo_hi[1])
 
     def show(self, live: LiveFrame) -> None:
         f = live.frames
-        with self.server.atomic():
-            self.panes["rgb"].image = f.rgb
-            self.panes["thermal"].image = f.thermal_rgb
-            self.panes["depth"].image = f.depth_rgb
+        self.stream.publish({"rgb": f.rgb, "thermal": f.thermal_rgb, "depth": f.depth_rgb})
         if live.T_world_target is not None:
             T = live.T_world_target
             self.gizmo.position = T[:3, 3]

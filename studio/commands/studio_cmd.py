@@ -16,11 +16,27 @@ LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 def register(sub: Any) -> None:
     p = sub.add_parser("studio", help="serve the browser studio")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
-    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--port", type=_port, default=8080)
+    p.add_argument(
+        "--pane-port",
+        type=_port,
+        default=None,
+        help="port of the live camera panes' stream (default: --port + 1; a free one if taken)",
+    )
     p.add_argument("--scenario", default="hot_cold")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--data", default="data", help="data directory (episodes, replays, runs)")
     p.set_defaults(func=run)
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (an integer in 1..65535)")
+    return port
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -46,12 +62,14 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         config=WorldConfig(args.scenario, seed=args.seed),
         data_dir=args.data,
+        pane_port=args.pane_port,
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "
         "Ctrl+C to stop)\n"
-        f"  a browser without a GPU: open http://{args.host}:{args.port}/?fixedDpr=0.5, or set "
-        "'3D view' to 'off' while teleoperating, to keep the live panes near the camera rate",
+        f"  camera panes stream from port {app.panes.port} (forward it too when tunnelling)\n"
+        f"  a browser without a GPU draws the 3D view faster at "
+        f"http://{args.host}:{args.port}/?fixedDpr=0.5",
         flush=True,
     )
     try:

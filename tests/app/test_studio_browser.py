@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from recorder import Dataset, EpisodeReader
+from studio.app.bench import COUNT_PANE_UPDATES, READ_COUNTS, pane_frames
 
 from .conftest import Studio, pixels, screenshot
 
@@ -98,8 +99,19 @@ def test_page_shows_the_bench_live_panes_and_status(page: object) -> None:
     wait_text(page, "Control: client")
     status = page.get_by_text("RTF").first.inner_text()  # type: ignore[attr-defined]
     assert "master" in status and "slave" in status and "panes" in status, status
-    imgs = page.locator("img")  # type: ignore[attr-defined]
-    assert imgs.count() >= 3
+    # the panes are frames of another site (own renderer process) fed by the pane stream
+    deadline = time.monotonic() + 60
+    while len(frames := pane_frames(page)) < 3 and time.monotonic() < deadline:
+        time.sleep(0.3)
+    assert len(frames) == 3
+    hosts = {f.evaluate("() => location.hostname") for f in frames}
+    assert hosts == {"localhost"}, hosts  # the page is on 127.0.0.1
+    for f in frames:
+        f.wait_for_function("() => document.getElementById('pane').naturalWidth === 224")
+        f.evaluate(COUNT_PANE_UPDATES)
+    page.wait_for_timeout(2000)  # type: ignore[attr-defined]
+    counts = [c for f in frames for c in f.evaluate(READ_COUNTS)]
+    assert max(counts) >= 10, counts  # >= 5 new pictures/s in the busiest pane (thermal noise)
     screenshot(page, "teleop")
 
 

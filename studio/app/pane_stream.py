@@ -1,0 +1,246 @@
+"""The live panes' own stream: JPEGs over HTTP into frames of the page that draw in a process of
+their own, so a slow 3D view cannot hold them back.
+
+Why not viser's image elements: viser applies incoming messages once per drawn 3D frame, and in
+a browser without a GPU (software WebGL and compositing, e.g. headless Chromium with
+`--disable-gpu`) the page's main thread also waits for every WebGL frame to be read back
+(`CommandBufferHelper::Finish` in a Chromium trace). With the two arms moving a frame takes
+0.2-0.5 s there, and nothing else on that page, the panes included, moves meanwhile: 2-3 pane
+frames/s. An `<img>` fed outside viser's message queue but on the same page is held back the
+same way (measured 1.7-1.9 fps); one in a *cross-site* iframe gets its own renderer process
+(site isolation) and draws 20-23 fps beside the same 3D view (the prototype of this module).
+
+So each pane is an `<iframe>` in the Teleop tab whose `srcdoc` forwards it to this server under
+the *other* loopback name (the page on 127.0.0.1 loads its panes from localhost and vice versa:
+a different site, hence a process of its own). On another host name the panes load from the
+same name on this server's port: they still bypass viser's queue, and a browser with a GPU does
+not read WebGL frames back.
+
+Protocol (GET only; nothing is read from the browser but the path):
+- `/pane/<key>`: the pane's document, one `<img>` and a script that reads the stream;
+- `/pane/<key>.stream`: one long response, a record per new picture: a 4-byte big-endian
+  length, then that many bytes of JPEG; a zero length every `POLL_S` without a new picture (a
+  heartbeat, which also finds clients that left). Each record is the newest picture when it is
+  written, so a slow client gets fewer, never stale, pictures: no request per picture, no
+  queue.
+The sensor thread encodes only while at least one stream is open.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import re
+import struct
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+from urllib.parse import urlsplit
+
+import cv2
+import numpy as np
+
+log = logging.getLogger(__name__)
+POLL_S = 2.0  # heartbeat period of a stream without new pictures
+JPEG_QUALITY = 80
+HEARTBEAT = struct.pack(">I", 0)
+_PATH = re.compile(r"^/pane/([a-z_]+)(\.stream)?$")
+
+PANE_DOC = """<!doctype html><html><head><meta charset="utf-8"><title>{title}</title><style>
+html,body{{margin:0;height:100%;background:#111;overflow:hidden}}
+img{{width:100%;height:100%;object-fit:contain;display:block}}
+</style></head><body><img id="pane" alt="{title}"><script>
+const img = document.getElementById("pane");
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+let pending = null, busy = false, shown = null;
+async function draw() {{  // one decode at a time; a picture that waited is replaced by a newer one
+  busy = true;
+  while (pending) {{
+    const url = URL.createObjectURL(new Blob([pending], {{type: "image/jpeg"}}));
+    pending = null;
+    img.src = url;
+    try {{ await img.decode(); }} catch (e) {{}}
+    if (shown) URL.revokeObjectURL(shown);
+    shown = url;
+  }}
+  busy = false;
+}}
+(async () => {{
+  for (;;) {{
+    try {{
+      const reader = (await fetch("/pane/{key}.stream", {{cache: "no-store"}})).body.getReader();
+      let buf = new Uint8Array(0);
+      for (;;) {{
+        const {{value, done}} = await reader.read();
+        if (done) break;
+        const joined = new Uint8Array(buf.length + value.length);
+        joined.set(buf);
+        joined.set(value, buf.length);
+        buf = joined;
+        while (buf.length >= 4) {{
+          const n = new DataView(buf.buffer, buf.byteOffset, 4).getUint32(0);
+          if (buf.length < 4 + n) break;
+          if (n > 0) pending = buf.slice(4, 4 + n);
+          buf = buf.subarray(4 + n);
+        }}
+        if (pending && !busy) draw();
+      }}
+    }} catch (e) {{}}
+    await sleep(1000);  // the studio restarting or gone: connect again
+  }}
+}})();
+</script></body></html>"""
+
+# Runs in the iframe's srcdoc (same origin as the viser page): forward to the pane server under
+# the other loopback name, so the pane document is cross-site and gets its own process.
+FORWARD = (
+    "<script>const h = parent.location.hostname;"
+    "const alt = (h === 'localhost') ? '127.0.0.1' : "
+    "((h === '127.0.0.1' || h === '[::1]') ? 'localhost' : h);"
+    "location.replace(parent.location.protocol + '//' + alt + ':{port}/pane/{key}');</script>"
+)
+
+
+class PaneStream:
+    """The newest JPEG of each pane, served to the page's pane frames (see the module doc)."""
+
+    def __init__(self, keys: tuple[str, ...], *, host: str = "127.0.0.1", port: int = 0):
+        self.keys = keys
+        self._cond = threading.Condition()
+        self._latest: dict[str, tuple[int, bytes]] = {}
+        self._seq = 0
+        self._streams = 0
+        self.bytes_served = 0  # JPEG bytes sent, for `bench studio`
+        self._closed = False
+        handler = _handler(self)
+        try:
+            self._http = ThreadingHTTPServer((host, port), handler)
+        except OSError as exc:
+            if port == 0:
+                raise
+            log.warning("pane port %d: %s; serving the panes on a free port instead", port, exc)
+            self._http = ThreadingHTTPServer((host, 0), handler)
+        self._http.daemon_threads = True
+        self.port = int(self._http.server_address[1])
+        self._thread = threading.Thread(
+            target=self._http.serve_forever, name="pane-stream", daemon=True
+        )
+        self._thread.start()
+
+    # ---- sensor thread -------------------------------------------------------------------------
+    @property
+    def watched(self) -> bool:
+        """Whether a stream is open (else `publish` skips the encoding)."""
+        return self._streams > 0
+
+    def publish(self, images: dict[str, np.ndarray]) -> None:
+        """New RGB (H, W, 3) uint8 pictures for some panes; encoded here, on the caller's thread."""
+        if not self.watched:
+            return
+        encoded = {}
+        params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
+        for key, rgb in images.items():
+            ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), params)
+            if ok:
+                encoded[key] = buf.tobytes()
+        with self._cond:
+            self._seq += 1
+            for key, jpeg in encoded.items():
+                self._latest[key] = (self._seq, jpeg)
+            self._cond.notify_all()
+
+    # ---- HTTP threads ----------------------------------------------------------------------------
+    @contextmanager
+    def watching(self) -> Iterator[None]:
+        with self._cond:
+            self._streams += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._streams -= 1
+
+    def next_picture(self, key: str, after: int) -> tuple[int, bytes] | None:
+        """The newest picture of `key` newer than `after`, waiting up to `POLL_S` (else None)."""
+        with self._cond:
+            self._cond.wait_for(
+                lambda: self._closed or self._latest.get(key, (-1, b""))[0] > after, POLL_S
+            )
+            got = self._latest.get(key)
+            if self._closed or got is None or got[0] <= after:
+                return None
+            self.bytes_served += len(got[1])
+            return got
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def frame_html(self, key: str, title: str, aspect: float = 1.0) -> str:
+        """The `<iframe>` of one pane, for a viser HTML element."""
+        srcdoc = html.escape(FORWARD.format(port=self.port, key=key), quote=True)
+        return (
+            f'<iframe class="sn-pane" title="{html.escape(title)}" srcdoc="{srcdoc}" '
+            f'style="width:100%;aspect-ratio:{aspect:.4f};border:0;display:block"></iframe>'
+        )
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        self._http.shutdown()
+        self._http.server_close()
+
+
+def _handler(stream: PaneStream) -> type[BaseHTTPRequestHandler]:
+    class Handler(BaseHTTPRequestHandler):
+        protocol_version = "HTTP/1.1"
+
+        def log_message(self, format: str, *args: Any) -> None:
+            log.debug("pane stream: " + format, *args)
+
+        def do_GET(self) -> None:
+            try:
+                self._get()
+            except (BrokenPipeError, ConnectionResetError):  # the page closed or reloaded
+                log.debug("pane stream: the client went away mid-response")
+
+        def _get(self) -> None:
+            url = urlsplit(self.path)
+            m = _PATH.match(url.path)
+            if m is None or m.group(1) not in stream.keys:
+                self._send(HTTPStatus.NOT_FOUND, b"unknown pane\n", "text/plain")
+                return
+            key = m.group(1)
+            if m.group(2) is None:
+                doc = PANE_DOC.format(key=key, title=html.escape(key))
+                self._send(HTTPStatus.OK, doc.encode(), "text/html; charset=utf-8")
+                return
+            self.send_response(HTTPStatus.OK)
+            self.send_header("Content-Type", "application/octet-stream")
+            self.send_header("Cache-Control", "no-store")
+            self.send_header("Connection", "close")  # the body ends when the stream does
+            self.end_headers()
+            self.close_connection = True
+            seq = -1
+            with stream.watching():
+                while not stream.closed:
+                    got = stream.next_picture(key, seq)
+                    if got is None:
+                        self.wfile.write(HEARTBEAT)
+                        continue
+                    seq, jpeg = got
+                    self.wfile.write(struct.pack(">I", len(jpeg)) + jpeg)
+
+        def _send(self, status: HTTPStatus, body: bytes, ctype: str) -> None:
+            self.send_response(status)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+    return Handler
