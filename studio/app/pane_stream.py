@@ -31,6 +31,7 @@ from __future__ import annotations
 import html
 import logging
 import re
+import socket
 import struct
 import threading
 from collections.abc import Iterator
@@ -115,14 +116,15 @@ class PaneStream:
         self._streams = 0
         self.bytes_served = 0  # JPEG bytes sent, for `bench studio`
         self._closed = False
+        server = _Server6 if ":" in host else ThreadingHTTPServer  # "::1" is IPv6
         handler = _handler(self)
         try:
-            self._http = ThreadingHTTPServer((host, port), handler)
+            self._http = server((host, port), handler)
         except OSError as exc:
             if port == 0:
                 raise
             log.warning("pane port %d: %s; serving the panes on a free port instead", port, exc)
-            self._http = ThreadingHTTPServer((host, 0), handler)
+            self._http = server((host, 0), handler)
         self._http.daemon_threads = True
         self.port = int(self._http.server_address[1])
         self._thread = threading.Thread(
@@ -193,6 +195,10 @@ class PaneStream:
             self._cond.notify_all()
         self._http.shutdown()
         self._http.server_close()
+
+
+class _Server6(ThreadingHTTPServer):
+    address_family = socket.AF_INET6
 
 
 def _handler(stream: PaneStream) -> type[BaseHTTPRequestHandler]:
