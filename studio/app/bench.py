@@ -37,6 +37,7 @@ import numpy as np
 from studio.errors import StudioError
 
 CHROMIUM = "/usr/bin/chromium"
+LIVE_PANES = ("rgb", "thermal", "depth")  # the Teleop tab's panes on the pane stream
 ARGS = [
     "--headless",
     "--no-sandbox",
@@ -182,15 +183,16 @@ def _goto(page: Any, port: int, path: str) -> None:
     time.sleep(3.0)  # meshes uploaded, streaming steady
 
 
-def pane_frames(page: Any) -> list[Any]:
-    """The page's pane frames (`pane_stream.py`), once forwarded to the pane stream (Playwright
-    keeps reporting a forwarded srcdoc frame's url as about:srcdoc, so ask the frame)."""
+def pane_frames(page: Any, keys: tuple[str, ...] = LIVE_PANES) -> list[Any]:
+    """The page's frames of panes `keys` (`pane_stream.py`), once forwarded to the pane stream
+    (Playwright keeps reporting a forwarded srcdoc frame's url as about:srcdoc: ask the frame)."""
     found = []
+    wanted = {f"/pane/{k}" for k in keys}
     for f in page.frames:
         if f is page.main_frame:
             continue
         try:
-            if f.evaluate("() => location.pathname").startswith("/pane/"):
+            if f.evaluate("() => location.pathname") in wanted:
                 found.append(f)
         except Exception:  # a frame detached or navigating meanwhile
             continue

@@ -14,7 +14,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import viser
 
 from recorder import Dataset
@@ -23,6 +22,7 @@ from recorder.export.lerobot import ExportConfig, export_lerobot
 from studio.app.control import Control, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.jobs import Worker
+from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir, clean_text
 from studio.app.state import StudioState
 from studio.errors import StudioError
@@ -30,6 +30,8 @@ from studio.errors import StudioError
 log = logging.getLogger(__name__)
 NONE = "(none)"
 PLAY_HZ = 10.0
+REVIEW_VIEWS = ("rgb", "thermal", "depth")
+PANE_KEYS = tuple(f"review_{v}" for v in REVIEW_VIEWS)  # on the pane stream
 
 
 class ExportCancelledError(Exception):
@@ -50,9 +52,15 @@ def table(rows: list[EpisodeRow]) -> str:
 
 class DatasetTab:
     def __init__(
-        self, server: viser.ViserServer, state: StudioState, control: Control, data: DataDir
+        self,
+        server: viser.ViserServer,
+        state: StudioState,
+        control: Control,
+        data: DataDir,
+        panes: PaneStream,
     ):
         self.server, self.state, self.control, self.data = server, state, control, data
+        self.stream = panes
         self.on_view: Callable[[], None] = lambda: None
         self.worker = Worker("dataset-review", state)
         self.exporter = Worker("dataset-export", state)
@@ -73,11 +81,7 @@ class DatasetTab:
         with gui.add_folder("Review"):
             self.time = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.05, initial_value=0.0)
             self.play = gui.add_checkbox("Play", initial_value=False)
-            empty = np.zeros((224, 224, 3), np.uint8)
-            self.panes = {
-                v: gui.add_image(empty, label=v, format="jpeg", jpeg_quality=80)
-                for v in ("rgb", "thermal", "depth")
-            }
+            self.panes = {v: gui.add_html(panes.pane_html(f"review_{v}", v)) for v in REVIEW_VIEWS}
         with gui.add_folder("Label"):
             self.success = gui.add_button("Success", color="green", icon=viser.Icon.CHECK)
             self.failure = gui.add_button("Failure", color="red", icon=viser.Icon.X)
@@ -238,9 +242,7 @@ class DatasetTab:
         if self._review is None:
             return
         images = self._review.at(t_s)
-        with self.server.atomic():
-            for view, img in images.items():
-                self.panes[view].image = img
+        self.stream.publish({f"review_{view}": img for view, img in images.items()})
 
     def _play_loop(self) -> None:
         while not self.state.stop.wait(1.0 / PLAY_HZ):

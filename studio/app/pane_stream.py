@@ -23,7 +23,10 @@ Protocol (GET only; nothing is read from the browser but the path):
   heartbeat, which also finds clients that left). Each record is the newest picture when it is
   written, so a slow client gets fewer, never stale, pictures: no request per picture, no
   queue.
-The sensor thread encodes only while at least one stream is open.
+`publish` encodes a pane only while a stream of it is open; it keeps the newest picture of one
+nobody watches, encoded when a stream opens (a pane shown after the picture was published).
+The Teleop tab's live panes, the Dataset tab's review panes and the Replay tab's rollout panes
+all come this way (`pane_html`).
 """
 
 from __future__ import annotations
@@ -44,11 +47,13 @@ from urllib.parse import urlsplit
 import cv2
 import numpy as np
 
+from studio.app.assets import style
+
 log = logging.getLogger(__name__)
 POLL_S = 2.0  # heartbeat period of a stream without new pictures
 JPEG_QUALITY = 80
 HEARTBEAT = struct.pack(">I", 0)
-_PATH = re.compile(r"^/pane/([a-z_]+)(\.stream)?$")
+_PATH = re.compile(r"^/pane/([A-Za-z_]+)(\.stream)?$")
 
 PANE_DOC = """<!doctype html><html><head><meta charset="utf-8"><title>{title}</title><style>
 html,body{{margin:0;height:100%;background:#111;overflow:hidden}}
@@ -113,7 +118,8 @@ class PaneStream:
         self._cond = threading.Condition()
         self._latest: dict[str, tuple[int, bytes]] = {}
         self._seq = 0
-        self._streams = 0
+        self._streams = dict.fromkeys(keys, 0)  # open streams per pane
+        self._unsent: dict[str, np.ndarray] = {}  # newest picture of a pane nobody watched
         self.bytes_served = 0  # JPEG bytes sent, for `bench studio`
         self._closed = False
         server = _Server6 if ":" in host else ThreadingHTTPServer  # "::1" is IPv6
@@ -133,21 +139,23 @@ class PaneStream:
         self._thread.start()
 
     # ---- sensor thread -------------------------------------------------------------------------
-    @property
-    def watched(self) -> bool:
-        """Whether a stream is open (else `publish` skips the encoding)."""
-        return self._streams > 0
+    def watched(self, key: str) -> bool:
+        """Whether a stream of pane `key` is open (else `publish` skips its encoding)."""
+        return self._streams[key] > 0
 
     def publish(self, images: dict[str, np.ndarray]) -> None:
         """New RGB (H, W, 3) uint8 pictures for some panes; encoded here, on the caller's thread."""
-        if not self.watched:
-            return
         encoded = {}
-        params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
         for key, rgb in images.items():
-            ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), params)
-            if ok:
-                encoded[key] = buf.tobytes()
+            if self.watched(key):
+                encoded[key] = _jpeg(rgb)
+            else:
+                self._unsent[key] = rgb
+        self._store(encoded)
+
+    def _store(self, encoded: dict[str, bytes]) -> None:
+        if not encoded:
+            return
         with self._cond:
             self._seq += 1
             for key, jpeg in encoded.items():
@@ -156,14 +164,17 @@ class PaneStream:
 
     # ---- HTTP threads ----------------------------------------------------------------------------
     @contextmanager
-    def watching(self) -> Iterator[None]:
+    def watching(self, key: str) -> Iterator[None]:
         with self._cond:
-            self._streams += 1
+            self._streams[key] += 1
+        unsent = self._unsent.pop(key, None)
+        if unsent is not None:
+            self._store({key: _jpeg(unsent)})
         try:
             yield
         finally:
             with self._cond:
-                self._streams -= 1
+                self._streams[key] -= 1
 
     def next_picture(self, key: str, after: int) -> tuple[int, bytes] | None:
         """The newest picture of `key` newer than `after`, waiting up to `POLL_S` (else None)."""
@@ -182,11 +193,17 @@ class PaneStream:
         return self._closed
 
     def frame_html(self, key: str, title: str, aspect: float = 1.0) -> str:
-        """The `<iframe>` of one pane, for a viser HTML element."""
+        """The `<iframe>` of one pane (width / height = `aspect`)."""
         srcdoc = html.escape(FORWARD.format(port=self.port, key=key), quote=True)
         return (
             f'<iframe class="sn-pane" title="{html.escape(title)}" srcdoc="{srcdoc}" '
             f'style="width:100%;aspect-ratio:{aspect:.4f};border:0;display:block"></iframe>'
+        )
+
+    def pane_html(self, key: str, label: str, aspect: float = 1.0) -> str:
+        """A labelled pane, the content of a viser HTML element."""
+        return f'{style()}<div class="sn-pane-label">{html.escape(label)}</div>' + self.frame_html(
+            key, label, aspect
         )
 
     def close(self) -> None:
@@ -195,6 +212,15 @@ class PaneStream:
             self._cond.notify_all()
         self._http.shutdown()
         self._http.server_close()
+
+
+def _jpeg(rgb: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(
+        ".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
+    )
+    if not ok:
+        raise ValueError(f"could not encode a picture of shape {rgb.shape} as JPEG")
+    return bytes(buf.tobytes())
 
 
 class _Server6(ThreadingHTTPServer):
@@ -232,7 +258,7 @@ def _handler(stream: PaneStream) -> type[BaseHTTPRequestHandler]:
             self.end_headers()
             self.close_connection = True
             seq = -1
-            with stream.watching():
+            with stream.watching(key):
                 while not stream.closed:
                     got = stream.next_picture(key, seq)
                     if got is None:

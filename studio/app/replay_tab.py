@@ -22,6 +22,7 @@ import viser
 from recorder import Recorder, RecorderConfig
 from studio.app.control import Control, from_client, set_value
 from studio.app.jobs import Worker
+from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir
 from studio.app.replay_view import ReplaySide
 from studio.app.state import StudioState
@@ -31,14 +32,21 @@ from studio.sim.scene import LIGHTINGS, WorldConfig
 
 log = logging.getLogger(__name__)
 NONE = "(none)"
+PANE_KEYS = ("replay_A", "replay_B")  # on the pane stream: RGB | thermal of each side
 OFFSETS_M = {"A": (0.0, -0.9, 0.0), "B": (0.0, 0.9, 0.0)}
 
 
 class ReplayTab:
     def __init__(
-        self, server: viser.ViserServer, state: StudioState, control: Control, data: DataDir
+        self,
+        server: viser.ViserServer,
+        state: StudioState,
+        control: Control,
+        data: DataDir,
+        panes: PaneStream,
     ):
         self.server, self.state, self.control, self.data = server, state, control, data
+        self.stream = panes
         self.on_view: Callable[[], None] = lambda: None
         self.worker = Worker("replay", state)
         self.sides: dict[str, ReplaySide] = {}
@@ -73,9 +81,9 @@ class ReplayTab:
             scales={"x": {"time": False}},
             aspect=2.0,
         )
-        empty = np.zeros((224, 448, 3), np.uint8)
         self.panes = {
-            s: gui.add_image(empty, label=f"{s}: RGB | thermal", format="jpeg") for s in "AB"
+            s: gui.add_html(panes.pane_html(f"replay_{s}", f"{s}: RGB | thermal", 2.0))
+            for s in "AB"
         }
         self._wire()
         self.refresh_runs()
@@ -197,7 +205,9 @@ class ReplayTab:
 
     def _pane(self, side: str, tick: Any) -> None:
         if tick.rgb is not None and tick.thermal is not None:
-            self.panes[side].image = np.concatenate([tick.rgb, tick.thermal], axis=1)
+            self.stream.publish(
+                {f"replay_{side}": np.concatenate([tick.rgb, tick.thermal], axis=1)}
+            )
 
     def _plot(self) -> None:
         series = {s: side.ticks for s, side in self.sides.items()}

@@ -19,6 +19,7 @@ from typing import Any
 import viser
 
 from recorder import Recorder, RecorderConfig
+from studio.app import dataset_tab, replay_tab
 from studio.app.control import Control, notify, set_value
 from studio.app.dataset_tab import DatasetTab
 from studio.app.live_scene import LiveScene
@@ -70,7 +71,8 @@ class StudioServer:
         )
         if pane_port is None:
             pane_port = port + 1 if 0 < port < 65535 else 0
-        self.panes = PaneStream(tuple(k for k, _ in PANES), host=host, port=pane_port)
+        keys = (*(k for k, _ in PANES), *dataset_tab.PANE_KEYS, *replay_tab.PANE_KEYS)
+        self.panes = PaneStream(keys, host=host, port=pane_port)
         self.state = StudioState()
         self.control = Control(self.server)
         cfg = config or WorldConfig("hot_cold")
@@ -87,11 +89,11 @@ class StudioServer:
         with tabs.add_tab("Teleop", viser.Icon.HAND_FINGER):
             self.teleop = TeleopTab(self.server, self.state, self.control, cfg, self.panes)
         with tabs.add_tab("Dataset", viser.Icon.DATABASE):
-            self.dataset = DatasetTab(self.server, self.state, self.control, self.data)
+            self.dataset = DatasetTab(self.server, self.state, self.control, self.data, self.panes)
         with tabs.add_tab("Train", viser.Icon.BRAIN):
             self.train = TrainTab(self.server, self.state, self.control, self.data)
         with tabs.add_tab("Replay", viser.Icon.PLAYER_PLAY):
-            self.replay = ReplayTab(self.server, self.state, self.control, self.data)
+            self.replay = ReplayTab(self.server, self.state, self.control, self.data, self.panes)
         self.live = LiveScene(self.server)
         self.sensors = SensorThread(
             self.state, self.physics, self.recording, [self.live, self.teleop], pane_hz=pane_hz

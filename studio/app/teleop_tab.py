@@ -16,7 +16,7 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from studio.app.assets import legend_html, style
+from studio.app.assets import legend_html
 from studio.app.control import Control, set_value
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import clean_text
@@ -77,7 +77,7 @@ class TeleopTab:
             self.panes = {}
             self.legends = {}
             for key, label in PANES:
-                self.panes[key] = gui.add_html(self._pane_html(key, label, 1.0))
+                self.panes[key] = gui.add_html(self.stream.pane_html(key, label, 1.0))
                 if key == "thermal":
                     self.legends[key] = gui.add_html(legend_html("iron", 20, 40, "°C", "LWIR"))
                 if key == "depth":
@@ -194,16 +194,11 @@ class TeleopTab:
         )
 
     # ---- live view (sensor thread) -----------------------------------------------------------
-    def _pane_html(self, key: str, label: str, aspect: float) -> str:
-        return f'{style()}<div class="sn-pane-label">{label}</div>' + self.stream.frame_html(
-            key, label, aspect
-        )
-
     def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
         cam = cameras.get("rgb")
         if cam is not None:
             for key, label in PANES:
-                html = self._pane_html(key, label, cam.width / cam.height)
+                html = self.stream.pane_html(key, label, cam.width / cam.height)
                 if self.panes[key].content != html:  # a new element reloads its frame
                     self.panes[key].content = html
         self._master_qadr = np.array([world.model.joint(j).qposadr[0] for j in world.master.joints])

@@ -80,13 +80,15 @@ def test_unknown_panes_are_404_and_a_pane_document_reads_its_own_stream(
 
 def test_a_stream_delivers_the_newest_picture_then_each_new_one(stream: PaneStream) -> None:
     r = open_stream(stream, "rgb")
-    assert wait_until(lambda: stream.watched)
+    r_thermal = open_stream(stream, "thermal")
+    assert wait_until(lambda: stream.watched("rgb") and stream.watched("thermal"))
     for level in (10, 20, 30):  # each new picture reaches an open stream, red as published
         stream.publish({"rgb": picture(level), "thermal": picture(200 + level // 10)})
         got = next_picture(r)
         assert int(np.median(got[..., 0])) == pytest.approx(level, abs=3)
         assert int(got[..., 2].max()) < 8  # not swapped to blue
     r.close()
+    r_thermal.close()
     # a stream opened after three pictures starts at the newest one
     r2 = open_stream(stream, "thermal")
     assert int(np.median(next_picture(r2)[..., 0])) == pytest.approx(203, abs=2)
@@ -94,16 +96,20 @@ def test_a_stream_delivers_the_newest_picture_then_each_new_one(stream: PaneStre
 
 
 def test_pictures_are_encoded_only_while_a_stream_is_open(stream: PaneStream) -> None:
-    assert not stream.watched
+    assert not stream.watched("rgb")
+    stream.publish({"rgb": picture(40)})
     stream.publish({"rgb": picture(50)})
     assert stream.next_picture("rgb", -1) is None  # nothing encoded: nobody watching
     r = open_stream(stream, "rgb")
-    assert wait_until(lambda: stream.watched)
-    stream.publish({"rgb": picture(60)})
+    assert wait_until(lambda: stream.watched("rgb")) and not stream.watched("thermal")
+    # the newest picture published while nobody watched comes first, then the new ones
+    assert int(np.median(next_picture(r)[..., 0])) == pytest.approx(50, abs=3)
+    stream.publish({"rgb": picture(60), "thermal": picture(70)})
     assert int(np.median(next_picture(r)[..., 0])) == pytest.approx(60, abs=3)
+    assert stream.next_picture("thermal", -1) is None  # its pane is not open
     r.close()
     # the heartbeat finds the client gone
-    assert wait_until(lambda: not stream.watched)
+    assert wait_until(lambda: not stream.watched("rgb"))
 
 
 def test_a_quiet_stream_sends_heartbeats_and_close_ends_it(stream: PaneStream) -> None:

@@ -179,6 +179,12 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     text = page.inner_text("body")  # type: ignore[attr-defined]
     assert "filter on" in text and "filter off" in text and "interventions" in text
     assert "A intervention [rad]" in text  # the timeline under the scrubber
+    for side in "AB":  # each side's RGB | thermal pane, on the pane stream
+        (f,) = pane_frames(page, (f"replay_{side}",))
+        f.wait_for_function(
+            "() => { const i = document.getElementById('pane');"
+            " return i.naturalWidth === 448 && i.naturalHeight === 224; }"
+        )
     with Dataset.open(data / "replays") as ds:
         rows, _ = ds.episodes()
     assert len(rows) == 2
@@ -195,6 +201,8 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
         rows, _ = ds.episodes()
     target = [r for r in rows if r.operator == "operator"][0].episode_id
     pick(page, "Episode", target)
+    (rgb,) = pane_frames(page, ("review_rgb",))  # the review panes show the episode's frames
+    rgb.wait_for_function("() => document.getElementById('pane').naturalWidth === 224")
     time.sleep(1.0)
     text_input(page, "Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
