@@ -5,7 +5,11 @@ Cases (rows of Table I):
                 (the heated upright obstacle never seen in training), alternating by seed;
                 success = the prompted bottle lifted; wrong_target = the other bottle lifted;
                 chosen = the bottle the gripper went for (`bottle_reached`), a separate
-                metric of the choice alone, scored whether or not the grasp then succeeds.
+                metric of the choice alone, scored whether or not the grasp then succeeds;
+                close_offset_m = how far (horizontally) the TCP was from the prompted
+                bottle's axis after the first tick the gripper was commanded closed
+                (`grasp_offset`; None: it never closed), a metric of the grasp's aim: the
+                open fingers (8 cm) clear the 6.2 cm bottle by 9 mm a side.
     hot_cold_seen  a diagnostic, not a row of the paper: hot_cold in the training layouts
                 (`opaque` / `transparent`, no distractor), scored the same way; it separates
                 "the policy reads the thermal view" from "the unseen heated distractor misleads it".
@@ -136,6 +140,7 @@ class TrialResult:
     displacement_m: tuple[float, float, float] | None = None
     chosen: str | None = None  # hot/cold: PROMPTED or OTHER bottle reached first, None: neither
     approach_m: float | None = None  # buried: closest approach to the target (None: never low)
+    close_offset_m: float | None = None  # hot/cold: TCP to the prompted axis at the first close
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -357,6 +362,14 @@ def bottle_reached(world: World) -> str | None:
     return reached_bottle(_tip(world), xy)
 
 
+def grasp_offset(world: World) -> float | None:
+    """Hot/cold: the horizontal distance [m] of the TCP from the prompted bottle's axis now."""
+    s = world.scenario
+    if not isinstance(s, HotCold):
+        return None
+    return float(np.hypot(*(_tip(world)[:2] - world.data.body(s.target).xpos[:2])))
+
+
 def target_approach(world: World, tip_m: np.ndarray | None = None) -> float | None:
     """Buried: the horizontal distance [m] of the TCP (now, or at `tip_m`) to the hidden
     target, if it is at most APPROACH_HEIGHT_M above the litter surface; else None."""
@@ -384,11 +397,15 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
     wrong = [False]
     chosen: list[str | None] = [None]
     approach: list[float | None] = [None]
+    close_offset: list[float | None] = [None]
 
-    def watch(_step: Any) -> None:
+    def watch(step: Any) -> None:
         wrong[0] |= wrong_bottle_lifted(r.world)
         if chosen[0] is None:
             chosen[0] = bottle_reached(r.world)
+        closed = step.action.shape == (7,) and bool(step.action[6] > 0.5)
+        if close_offset[0] is None and closed:  # after the first tick of closing
+            close_offset[0] = grasp_offset(r.world)
         d = target_approach(r.world)
         if d is not None and (approach[0] is None or d < approach[0]):
             approach[0] = d
@@ -407,6 +424,7 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
         layout=r.world.scenario.variant,
         chosen=chosen[0],
         approach_m=approach[0],
+        close_offset_m=close_offset[0],
     )
 
 

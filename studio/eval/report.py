@@ -96,6 +96,8 @@ class Cell:
     chose_other: int | None = None  # ... the other bottle first
     located: int | None = None  # buried: closest approach to the target < LOCATE_RADIUS_M
     approach_median_m: float | None = None  # buried: median closest approach (never low: inf)
+    closed: int | None = None  # hot/cold: trials whose gripper was commanded closed at all
+    close_offset_median_m: float | None = None  # hot/cold: median TCP offset at the first close
 
     @property
     def scenario(self) -> str:
@@ -133,6 +135,8 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
         choice = [r.get("chosen") for r in rs]
         hot_cold = CASES[case] == "hot_cold"
         approach = [math.inf if r.get("approach_m") is None else r["approach_m"] for r in rs]
+        offsets = [r["close_offset_m"] for r in rs if r.get("close_offset_m") is not None]
+        aimed = hot_cold and any("close_offset_m" in r for r in rs)  # older sweeps: no metric
         wrong = None
         if case != "buried":
             wrong = sum(o in (WRONG_TARGET, DECEIVED) for o in outcome)
@@ -158,6 +162,8 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 chose_other=choice.count(OTHER) if hot_cold else None,
                 located=sum(a < LOCATE_RADIUS_M for a in approach) if case == "buried" else None,
                 approach_median_m=_median(approach) if case == "buried" else None,
+                closed=len(offsets) if aimed else None,
+                close_offset_median_m=_median(offsets) if aimed else None,
             )
         )
     return cells
@@ -241,21 +247,27 @@ def _choice_section(cells: list[Cell]) -> list[str]:
         "The gripper's first bottle reached (within 5 cm of its axis, at most 10 cm above its "
         "top; `studio/eval/protocol.py`), whether or not the grasp then succeeded. Choice "
         "accuracy = prompted / (prompted + other); a policy blind to which bottle is hot scores "
-        "50 % on it.",
+        "50 % on it. The grasp's aim: closed = trials whose gripper was commanded closed; "
+        "offset = median horizontal distance of the TCP from the prompted bottle's axis after "
+        "the first closing tick (the open fingers clear the bottle by 9 mm a side; – where the "
+        "sweep predates the metric).",
         "",
         "| case | lighting | filter | variant | N | reached prompted | reached other | neither "
-        "| choice accuracy | Wilson 95 % |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| choice accuracy | Wilson 95 % | closed | offset at first close |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in rows:
         k, n, (lo, hi) = c.choice_accuracy  # type: ignore[misc]
         acc = f"{k}/{n} ({100 * k / n:.0f}%)" if n else "–"
         ci = f"{100 * lo:.0f}–{100 * hi:.0f}%" if n else "–"
         neither = c.trials - n
+        closed = "–" if c.closed is None else str(c.closed)
+        off = c.close_offset_median_m
+        offset = "–" if off is None else f"{100 * off:.1f} cm"
         lines.append(
             f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | {c.trials} | "
             f"{c.chose_prompted} | "
-            f"{c.chose_other} | {neither} | {acc} | {ci} |"
+            f"{c.chose_other} | {neither} | {acc} | {ci} | {closed} | {offset} |"
         )
     return [*lines, ""]
 

@@ -171,6 +171,26 @@ def test_the_hot_cold_choice_is_the_bottle_the_gripper_is_at():
     assert P.bottle_reached(World(WorldConfig("buried", seed=2))) is None
 
 
+def test_the_grasp_offset_is_the_tcp_distance_from_the_prompted_axis():
+    world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
+    tip = world.data.site(world.slave.tcp_site).xpos
+    target = world.scenario.target
+    axis = world.data.body(target).xpos[:2]
+    assert P.grasp_offset(world) == pytest.approx(float(np.hypot(*(tip[:2] - axis))))
+    assert P.grasp_offset(world) > 0.05  # the home pose is between the bottles
+    adr = world.model.jnt_qposadr[world.model.joint(f"{target}_free").id]
+    world.data.qpos[adr : adr + 2] = tip[:2] + [0.012, -0.005]  # the bottle under the TCP
+    mujoco.mj_forward(world.model, world.data)
+    assert P.grasp_offset(world) == pytest.approx(0.013)
+    assert P.grasp_offset(World(WorldConfig("buried", seed=2))) is None
+
+
+def test_the_oracle_closes_on_the_prompted_bottle_axis():
+    r = run_trial(TrialSpec("hot_cold_seen", "normal", True, 1000), P.Oracle())
+    assert r.success and r.chosen == P.PROMPTED
+    assert r.close_offset_m is not None and r.close_offset_m < 0.009  # within the clearance
+
+
 def test_the_buried_approach_is_measured_only_low_over_the_litter():
     world = World(WorldConfig("buried", seed=2))
     assert P.target_approach(world) is None  # the home pose is high above the litter

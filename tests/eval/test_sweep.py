@@ -213,6 +213,21 @@ def test_the_report_counts_which_hot_cold_bottle_was_chosen(tmp_path):
     assert doc["cells"][0]["chose_prompted"] == 0 and doc["cells"][0]["choice_accuracy"] is None
 
 
+def test_the_report_gives_the_grasp_aim_of_hot_cold_trials(tmp_path):
+    from studio.eval.report import write_report
+
+    base = {"case": "hot_cold_seen", "lighting": "normal", "filter": "on", "variant": "rgb"}
+    base |= {"success": False, "outcome": "timeout", "violations": 0, "interventions": 0}
+    offsets = [0.004, 0.03, 0.01, None]  # None: never commanded closed
+    doc = write_report([{**base, "close_offset_m": o} for o in offsets], tmp_path, {"command": "t"})
+    (cell,) = doc["cells"]
+    assert (cell["closed"], cell["close_offset_median_m"]) == (3, 0.01)
+    assert "| 0 | 0 | 4 | – | – | 3 | 1.0 cm |" in (tmp_path / "results.md").read_text()
+    # records of an older sweep carry no offset: the aim is unknown, not "never closed"
+    (cell,) = write_report([base], tmp_path, {"command": "t"})["cells"]
+    assert (cell["closed"], cell["close_offset_median_m"]) == (None, None)
+
+
 def test_the_report_counts_buried_trials_that_located_the_target(tmp_path):
     from studio.eval.report import write_report
 
