@@ -145,21 +145,22 @@ class PaneStream:
 
     def publish(self, images: dict[str, np.ndarray]) -> None:
         """New RGB (H, W, 3) uint8 pictures for some panes; encoded here, on the caller's thread."""
-        encoded = {}
-        for key, rgb in images.items():
-            if self.watched(key):
-                encoded[key] = _jpeg(rgb)
-            else:
-                self._unsent[key] = rgb
-        self._store(encoded)
+        with self._cond:  # against `watching`: a picture is either encoded or kept unsent
+            watched = {k: rgb for k, rgb in images.items() if self._streams[k] > 0}
+            self._unsent.update((k, rgb) for k, rgb in images.items() if k not in watched)
+        self._store({k: _jpeg(rgb) for k, rgb in watched.items()})
 
-    def _store(self, encoded: dict[str, bytes]) -> None:
+    def _store(self, encoded: dict[str, bytes], *, if_not_newer_than: int | None = None) -> None:
         if not encoded:
             return
         with self._cond:
             self._seq += 1
             for key, jpeg in encoded.items():
-                self._latest[key] = (self._seq, jpeg)
+                if (
+                    if_not_newer_than is None
+                    or self._latest.get(key, (-1,))[0] <= if_not_newer_than
+                ):
+                    self._latest[key] = (self._seq, jpeg)
             self._cond.notify_all()
 
     # ---- HTTP threads ----------------------------------------------------------------------------
@@ -167,9 +168,9 @@ class PaneStream:
     def watching(self, key: str) -> Iterator[None]:
         with self._cond:
             self._streams[key] += 1
-        unsent = self._unsent.pop(key, None)
-        if unsent is not None:
-            self._store({key: _jpeg(unsent)})
+            unsent, seq = self._unsent.pop(key, None), self._seq
+        if unsent is not None:  # unless `publish` stored a newer picture meanwhile
+            self._store({key: _jpeg(unsent)}, if_not_newer_than=seq)
         try:
             yield
         finally:
