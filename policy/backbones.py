@@ -112,9 +112,13 @@ class KeypointBackbone(VisionBackbone):
     """Spatial-softmax keypoints. With `F = features(x): (N, C, h, w)` on an S/4 grid and
     `A_k = softmax_{ij}(a_k(F) / tau)` the k-th attention map, token k is
 
-        z_k = W [sum_ij A_k(i,j) (u_j, v_i),  sum_ij A_k(i,j) F(:, i, j)] + e_k
+        p_k = sum_ij A_k(i,j) (u_j, v_i)
+        z_k = W [p_k, gamma(p_k), sum_ij A_k(i,j) F(:, i, j)] + e_k
 
-    with (u, v) in [-1, 1] image coordinates, e_k a learned keypoint embedding and tau learned."""
+    with (u, v) in [-1, 1] image coordinates, e_k a learned keypoint embedding, tau learned and
+    gamma(p) = (sin(2^l pi p), cos(2^l pi p)) for l < `keypoint_fourier` (empty at 0), the
+    Fourier features of Tancik et al. 2020: an object 10 cm across a wide view moves p by only
+    ~0.03, which W must otherwise grow by ~1/lr optimiser steps before the head can read it."""
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
@@ -134,7 +138,9 @@ class KeypointBackbone(VisionBackbone):
         self.channels = c
         self.attend = nn.Conv2d(c, cfg.vision_keypoints, 1)
         self.log_tau = nn.Parameter(torch.tensor(math.log(cfg.keypoint_temperature)))
-        self.out = nn.Linear(2 + c, d)
+        octaves = torch.pi * 2.0 ** torch.arange(cfg.keypoint_fourier, dtype=torch.float32)
+        self.register_buffer("octaves", octaves, persistent=False)
+        self.out = nn.Linear(2 + 4 * cfg.keypoint_fourier + c, d)
         self.key_embed = nn.Parameter(torch.randn(1, cfg.vision_keypoints, d) * 0.02)
         g = cfg.image_size // 4
         lin = torch.linspace(-1.0, 1.0, g)
@@ -157,7 +163,9 @@ class KeypointBackbone(VisionBackbone):
 
     def forward(self, images: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         uv, pooled, _ = self.keypoints(images, gain)
-        return self.out(torch.cat([uv, pooled], dim=-1)) + self.key_embed
+        angles = (uv[..., None] * self.octaves).flatten(-2)  # (N, K, 2 F)
+        z = torch.cat([uv, angles.sin(), angles.cos(), pooled], dim=-1)
+        return self.out(z) + self.key_embed
 
 
 class HFVisionBackbone(VisionBackbone):

@@ -66,6 +66,9 @@ class ModelConfig:
     vision_heads: int = 6
     vision_keypoints: int = 16  # tokens per view of the `keypoints` backbone
     keypoint_temperature: float = 1.0  # its spatial softmax's initial temperature (learned)
+    # `keypoints` backbone: each keypoint's (u, v) also enters as sin / cos at F octaves
+    # (pi 2^0 .. pi 2^(F-1)), so a shift of a pixel or two moves its token by O(1) (0: (u, v) only).
+    keypoint_fourier: int = 0
     # FiLM of the vision tokens by the prompt token (Perez et al. 2018, as RT-1 conditions its
     # image encoder on the instruction): z <- z * (1 + gamma(p)) + beta(p) (policy/model.py).
     prompt_film: bool = False
@@ -111,6 +114,10 @@ class ModelConfig:
         if not self.keypoint_temperature > 0:
             raise PolicyError(
                 f"keypoint_temperature must be > 0, got {self.keypoint_temperature!r}"
+            )
+        if not 0 <= self.keypoint_fourier <= 12:
+            raise PolicyError(
+                f"keypoint_fourier must be 0..12 octaves, got {self.keypoint_fourier!r}"
             )
         if self.backbone == "keypoints" and (self.image_size % 4 or self.vision_keypoints < 1):
             raise PolicyError(

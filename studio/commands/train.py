@@ -28,6 +28,7 @@ _MODEL_OVERRIDES = (
     "prompt_film",
     "prompt_keypoints",
     "keypoint_temperature",
+    "keypoint_fourier",
     "prompt_center",
     "backbone_path",
 )
@@ -59,6 +60,13 @@ def register(sub: Any) -> None:
         type=float,
         default=None,
         help="keypoints backbone: initial spatial-softmax temperature (preset default)",
+    )
+    p.add_argument(
+        "--keypoint-fourier",
+        type=int,
+        default=None,
+        metavar="F",
+        help="keypoints backbone: sin/cos features of the keypoint coordinates at F octaves",
     )
     p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
     p.set_defaults(func=run)

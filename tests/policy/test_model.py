@@ -264,3 +264,23 @@ def test_prompt_keypoints_needs_the_keypoints_backbone():
         ModelConfig(keypoint_temperature=0.0)
     backbone = _model(backbone="keypoints", keypoint_temperature=0.1).backbone
     assert float(backbone.log_tau.exp()) == pytest.approx(0.1)
+
+
+def test_keypoint_fourier_features_make_a_small_shift_of_a_keypoint_move_its_token():
+    with pytest.raises(PolicyError, match="keypoint_fourier must be 0..12 octaves, got -1"):
+        ModelConfig(keypoint_fourier=-1)
+    S = TINY.image_size
+    spot = torch.zeros(1, 3, S, S)
+    spot[..., S // 2 - 2 : S // 2 + 2, S // 2 - 2 : S // 2 + 2] = 1.0  # a small hot spot...
+    shifted = torch.roll(spot, shifts=2, dims=-1)  # ...two pixels to the right
+    moved = {}
+    for octaves in (0, 6):
+        backbone = _model(backbone="keypoints", keypoint_fourier=octaves).backbone
+        assert backbone.out.in_features == 2 + 4 * octaves + backbone.channels
+        with torch.no_grad():
+            z = backbone(torch.cat([spot, shifted]))
+            uv = backbone.keypoints(torch.cat([spot, shifted]))[0]
+        assert float((uv[1, :, 0] - uv[0, :, 0]).abs().max()) > 0  # the keypoints follow it
+        moved[octaves] = float((z[1] - z[0]).norm(dim=-1).mean())
+    # the same two-pixel shift moves the tokens several times further with the octaves
+    assert moved[6] > 3 * moved[0], moved
