@@ -120,6 +120,9 @@ class KeypointBackbone(VisionBackbone):
     Fourier features of Tancik et al. 2020: an object 10 cm across a wide view moves p by only
     ~0.03, which W must otherwise grow by ~1/lr optimiser steps before the head can read it."""
 
+    pos: torch.Tensor
+    octaves: torch.Tensor
+
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         d, c = cfg.vision_dim, max(cfg.vision_dim // 2, 8)
