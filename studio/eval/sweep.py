@@ -82,27 +82,37 @@ def discover_runs(runs_dir: str | Path) -> list[RunRef]:
 
 
 def describe_run(ref: RunRef) -> str:
-    """`variant: path (checkpoint, preset P, S steps)` for a report's provenance line."""
+    """`variant: path (checkpoint, preset P[ with k=v, ...], S steps)` for a report's
+    provenance line: the nearest preset by model fields, and the fields the run changed."""
     if ref.variant == ORACLE:
         return "oracle: the scripted expert (a ceiling, not a learned result)"
     import dataclasses
 
-    from policy.config import PRESETS
+    from policy.config import PRESETS, PolicyError, RunConfig
 
     try:
         config = json.loads((Path(ref.path) / "config.json").read_text())
-    except (OSError, ValueError):
+        # through the config class, so a field saved before it existed reads as its default
+        model = dataclasses.asdict(RunConfig.from_dict(config).model)
+    except (OSError, ValueError, PolicyError):
         return f"{ref.variant}: {ref.path} ({ref.checkpoint})"
     ignore = {"variant", "text_encoder", "backbone_path"}
-    model = {k: v for k, v in config.get("model", {}).items() if k not in ignore}
-    name = "custom"
+    diffs = {}
     for preset_name, preset in PRESETS.items():
         fields = dataclasses.asdict(preset.model)
-        if all(fields.get(k) == v for k, v in model.items()):
-            name = preset_name
-            break
+        diffs[preset_name] = {
+            k: v for k, v in model.items() if k not in ignore and fields.get(k) != v
+        }
+    nearest = min(diffs, key=lambda n: len(diffs[n]))
+    changed = diffs[nearest]
+    if not changed:
+        name = f"preset {nearest}"
+    elif len(changed) <= 3:
+        name = f"preset {nearest} with " + ", ".join(f"{k}={v}" for k, v in changed.items())
+    else:
+        name = "custom model"
     steps = config.get("train", {}).get("steps", "?")
-    return f"{ref.variant}: {ref.path} ({ref.checkpoint}, preset {name}, {steps} steps)"
+    return f"{ref.variant}: {ref.path} ({ref.checkpoint}, {name}, {steps} steps)"
 
 
 @dataclass(frozen=True)

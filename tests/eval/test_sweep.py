@@ -16,7 +16,15 @@ from policy.train import train
 from studio.cli import main
 from studio.eval.attention import PAPER as ATTENTION_PAPER
 from studio.eval.report import summarise
-from studio.eval.sweep import TRIALS_FILE, discover_runs, plan, read_trials, run_sweep
+from studio.eval.sweep import (
+    TRIALS_FILE,
+    RunRef,
+    describe_run,
+    discover_runs,
+    plan,
+    read_trials,
+    run_sweep,
+)
 
 torch.set_num_threads(1)
 SMOKE_S = 0.1  # closed-loop limit: one policy tick, enough to exercise the path
@@ -38,6 +46,27 @@ def test_runs_are_discovered_with_their_variants(runs, tmp_path):
     )
     with pytest.raises(Exception, match="no training runs"):
         discover_runs(tmp_path)
+
+
+def test_the_report_names_each_run_by_its_preset_and_what_it_changed(runs, tmp_path):
+    config = json.loads((runs / "rgbt" / "config.json").read_text())
+    assert describe_run(RunRef(str(runs / "rgbt"), "rgbt", None, "step_0000002.pt")) == (
+        f"rgbt: {runs / 'rgbt'} (step_0000002.pt, preset tiny, 2 steps)"
+    )
+    changed = tmp_path / "changed"
+    changed.mkdir()
+    config["model"]["keypoint_fourier"] = 6
+    (changed / "config.json").write_text(json.dumps(config))
+    assert "preset tiny with keypoint_fourier=6, 2 steps" in describe_run(
+        RunRef(str(changed), "rgbt", None, "step_0000002.pt")
+    )
+    # a run saved before a field existed still loads: the field reads as its default
+    old = tmp_path / "old"
+    old.mkdir()
+    del config["model"]["keypoint_fourier"]
+    config["model"]["horizon"] = 16
+    (old / "config.json").write_text(json.dumps(config))
+    assert "preset tiny with horizon=16," in describe_run(RunRef(str(old), "rgbt", None, "s.pt"))
 
 
 def test_the_plan_pairs_cells_by_seed_and_takes_scenario_iii_n_apart(runs):
