@@ -27,6 +27,21 @@ log = logging.getLogger(__name__)
 # stage, done, total, detail
 Progress = Callable[[str, int, int, str], None]
 
+# Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one), as the
+# runs in docs/results.md do. Buried: the thermal bloom moves the keypoints by ~0.03 of the view
+# over the whole area the target is drawn from; Fourier features of the coordinates let the
+# head read that in the preset's 1500 steps (docs/training.md, "Buried").
+KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {"buried": {"keypoint_fourier": 6}}
+
+
+def scenario_model(scenario: str, preset_name: str) -> dict[str, Any]:
+    """The model fields `safenight reproduce` sets for `scenario` on top of the preset's."""
+    from policy.config import PRESETS
+
+    if PRESETS[preset_name].model.backbone != "keypoints":
+        return {}
+    return dict(KEYPOINT_SCENARIO_MODEL.get(scenario, {}))
+
 
 @dataclass(frozen=True)
 class PipelineConfig:
@@ -106,7 +121,8 @@ def train_variants(cfg: PipelineConfig, progress: Progress) -> list[Path]:
     sources: dict[tuple[int, int], Any] = {}
     for v in cfg.variants:
         overrides = {"steps": cfg.steps} if cfg.steps else {}
-        config = preset(cfg.preset, model={"variant": v}, **overrides)
+        model = {"variant": v, **scenario_model(cfg.scenario, cfg.preset)}
+        config = preset(cfg.preset, model=model, **overrides)
         key = (config.model.horizon, config.model.image_size)
         if key not in sources:  # the four variants share one source: views decoded once
             progress("decode views", 0, 1, f"{config.model.image_size} px")

@@ -196,6 +196,17 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
 
 
+def test_reproduce_trains_buried_with_keypoint_fourier_features_on_the_cpu_preset():
+    from policy.config import preset
+    from studio.eval.pipeline import scenario_model
+
+    assert scenario_model("buried", "cpu") == {"keypoint_fourier": 6}
+    assert scenario_model("hot_cold", "cpu") == {} and scenario_model("mirror", "cpu") == {}
+    assert scenario_model("buried", "tiny") == {}  # no keypoints backbone: nothing to change
+    model = preset("cpu", model={"variant": "rgbt", **scenario_model("buried", "cpu")}).model
+    assert model.keypoint_fourier == 6 and model.backbone == "keypoints"
+
+
 def test_the_report_includes_the_attention_ablation_when_it_was_run(tmp_path):
     from studio.eval.report import write_report
 
