@@ -117,7 +117,7 @@ class KeypointBackbone(VisionBackbone):
 
     with (u, v) in [-1, 1] image coordinates, e_k a learned keypoint embedding, tau learned and
     gamma(p) = (sin(2^l pi p), cos(2^l pi p)) for l < `keypoint_fourier` (empty at 0), the
-    Fourier features of Tancik et al. 2020: an object 10 cm across a wide view moves p by only
+    Fourier features of Tancik et al. 2020: an object moved 10 cm in a wide view moves p by only
     ~0.03, which W must otherwise grow by ~1/lr optimiser steps before the head can read it."""
 
     pos: torch.Tensor
