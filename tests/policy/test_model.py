@@ -263,7 +263,7 @@ def test_prompt_keypoints_needs_the_keypoints_backbone():
     with pytest.raises(PolicyError, match="keypoint_temperature must be > 0, got 0.0"):
         ModelConfig(keypoint_temperature=0.0)
     backbone = _model(backbone="keypoints", keypoint_temperature=0.1).backbone
-    assert float(backbone.log_tau.exp()) == pytest.approx(0.1)
+    assert float(backbone.log_tau.detach().exp()) == pytest.approx(0.1)
 
 
 def test_keypoint_fourier_features_make_a_small_shift_of_a_keypoint_move_its_token():
