@@ -66,7 +66,9 @@ def test_the_report_names_each_run_by_its_preset_and_what_it_changed(runs, tmp_p
     del config["model"]["keypoint_fourier"]
     config["model"]["horizon"] = 16
     (old / "config.json").write_text(json.dumps(config))
-    assert "preset tiny with horizon=16," in describe_run(RunRef(str(old), "rgbt", None, "s.pt"))
+    assert describe_run(RunRef(str(old), "rgbt", None, "s.pt")).endswith(
+        "(s.pt, preset tiny with horizon=16, 2 steps)"
+    )
 
 
 def test_the_plan_pairs_cells_by_seed_and_takes_scenario_iii_n_apart(runs):
