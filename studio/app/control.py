@@ -31,7 +31,17 @@ class Control:
             return self._holder
 
     def on_change(self, fn: Callable[[int | None], None]) -> None:
-        self._listeners.append(fn)
+        """Call `fn(holder)` on every change, and now if a client already holds control.
+
+        viser serves the page (and runs `on_client_connect` callbacks for clients already there)
+        while the studio is still being built, so a client can take control before a listener
+        exists; without the call here such a listener never showed the holder.
+        """
+        with self._lock:
+            self._listeners.append(fn)
+            holder = self._holder
+        if holder is not None:
+            fn(holder)
 
     def connected(self, client_id: int) -> None:
         with self._lock:

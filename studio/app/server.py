@@ -104,6 +104,10 @@ class StudioServer:
         self._wire()
 
     def _wire(self) -> None:
+        self.control.on_change(  # first: a client may have connected while the page was built
+            lambda holder: setattr(self.control_md, "content", f"Control: client **{holder}**")
+        )
+
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
             self.control.connected(client.client_id)
@@ -123,10 +127,6 @@ class StudioServer:
         @self.view.on_update
         def _(e: Any) -> None:
             self._apply_view(self.view.value)
-
-        self.control.on_change(
-            lambda holder: setattr(self.control_md, "content", f"Control: client **{holder}**")
-        )
 
     def _set_view(self, mode: str) -> None:
         set_value(self.view, mode)  # server-side: fires _apply_view

@@ -77,6 +77,31 @@ def wait_text(page: object, text: str, timeout_s: float = 90) -> None:
     page.get_by_text(text).first.wait_for(timeout=timeout_s * 1000)  # type: ignore[attr-defined]
 
 
+PANE_STATE = """() => { const i = document.getElementById('pane');
+  return {pane: location.pathname, width: i.naturalWidth, height: i.naturalHeight,
+          complete: i.complete, busy, pending: !!pending, shown: !!shown}; }"""
+
+
+def wait_pane_picture(
+    frame: object, size: tuple[int, int] = (224, 224), timeout_s: float = 90
+) -> None:
+    """Until the pane frame shows a picture of `size` (width, height); else fail with its state.
+
+    Polled from here, not with `wait_for_function`, whose default polling is by animation frame:
+    Chromium runs none in a cross-site frame scrolled out of view (measured: the thermal and depth
+    panes below the fold got no `requestAnimationFrame` callback in 3 s while their pictures kept
+    loading), so a predicate false at its first evaluation was never evaluated again there. That
+    was the CI failure of a41f035 on a loaded machine, where the first picture came late.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        state = frame.evaluate(PANE_STATE)  # type: ignore[attr-defined]
+        if (state["width"], state["height"]) == size:
+            return
+        assert time.monotonic() < deadline, f"no {size} picture in {timeout_s} s: {state}"
+        time.sleep(0.25)
+
+
 def drag_gizmo_x(page: object) -> None:
     """Grab the gizmo's red (x) handle at its right-most pixel and drag it along the screen."""
     a = pixels(page).astype(int)[:, :1000]
@@ -107,7 +132,7 @@ def test_page_shows_the_bench_live_panes_and_status(page: object) -> None:
     hosts = {f.evaluate("() => location.hostname") for f in frames}
     assert hosts == {"localhost"}, hosts  # the page is on 127.0.0.1
     for f in frames:
-        f.wait_for_function("() => document.getElementById('pane').naturalWidth === 224")
+        wait_pane_picture(f)
         f.evaluate(COUNT_PANE_UPDATES)
     page.wait_for_timeout(2000)  # type: ignore[attr-defined]
     counts = [c for f in frames for c in f.evaluate(READ_COUNTS)]
@@ -181,10 +206,7 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     assert "A intervention [rad]" in text  # the timeline under the scrubber
     for side in "AB":  # each side's RGB | thermal pane, on the pane stream
         (f,) = pane_frames(page, (f"replay_{side}",))
-        f.wait_for_function(
-            "() => { const i = document.getElementById('pane');"
-            " return i.naturalWidth === 448 && i.naturalHeight === 224; }"
-        )
+        wait_pane_picture(f, (448, 224))
     with Dataset.open(data / "replays") as ds:
         rows, _ = ds.episodes()
     assert len(rows) == 2
@@ -202,7 +224,7 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     target = [r for r in rows if r.operator == "operator"][0].episode_id
     pick(page, "Episode", target)
     (rgb,) = pane_frames(page, ("review_rgb",))  # the review panes show the episode's frames
-    rgb.wait_for_function("() => document.getElementById('pane').naturalWidth === 224")
+    wait_pane_picture(rgb)
     time.sleep(1.0)
     text_input(page, "Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
