@@ -31,6 +31,9 @@ VARIANTS: dict[str, tuple[str, ...]] = {
 # Backbones by name; the builders (and their torch / transformers imports) live in backbones.py.
 VISION_BACKBONES: tuple[str, ...] = ("vit", "cnn", "keypoints", "hf")
 TEXT_ENCODERS: tuple[str, ...] = ("minilm", "hash")
+# The thermal camera's gains, as recorder.metadata.THERMAL_GAINS and studio.sim.thermal.GAINS
+# (a test keeps the three equal; policy imports neither package at module level).
+THERMAL_GAINS: tuple[str, ...] = ("auto", "ambient")
 
 OBS_IMAGE_SIZE = 224  # [px] the observation contract: three 224x224x3 uint8 views
 STATE_DIM = 8  # 7 slave joint positions [rad] + gripper as /slave/joint_states has it (width [m])
@@ -80,6 +83,10 @@ class ModelConfig:
     # trainer, saved with the weights), as state and actions are standardised: the part the
     # prompts share says nothing about which object to take; what is left tells them apart.
     prompt_center: bool = False
+    # The thermal camera gain the training episodes were recorded with ("auto": per-frame AGC,
+    # "ambient": ambient-referenced; studio/sim/thermal.py). Set by the trainer from the episodes'
+    # metadata, not chosen: evaluation renders the thermal view with the same gain.
+    thermal_gain: str = "auto"
     # Language: pooled sentence embedding -> one token.
     text_encoder: str = "minilm"
     text_dim: int = 384
@@ -101,6 +108,10 @@ class ModelConfig:
             )
         if self.backbone == "hf" and not self.backbone_path:
             raise PolicyError("backbone 'hf' needs backbone_path (a local model directory)")
+        if self.thermal_gain not in THERMAL_GAINS:
+            raise PolicyError(
+                f"Unknown thermal_gain {self.thermal_gain!r}; available: {list(THERMAL_GAINS)}"
+            )
         if self.text_encoder not in TEXT_ENCODERS:
             raise PolicyError(
                 f"Unknown text encoder {self.text_encoder!r}; available: {list(TEXT_ENCODERS)}"

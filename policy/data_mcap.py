@@ -91,6 +91,7 @@ class McapEpisodes:
         self._actions: list[np.ndarray] = []  # (T, 7)
         self._views: list[np.ndarray] = []  # image_size set: per episode (T, 3, S, S, 3) uint8
         self._index: list[tuple[int, int]] = []
+        gains: dict[str, list[str]] = {}
         for row, path in zip(chosen, paths, strict=True):
             reader = EpisodeReader.open(path)
             frames = list(
@@ -100,6 +101,8 @@ class McapEpisodes:
                 log.warning("skipping %s: no samples at %.1f Hz", path.name, rate_hz)
                 reader.close()
                 continue
+            gain = reader.meta.thermal_gain if reader.meta is not None else "auto"
+            gains.setdefault(gain, []).append(path.name)
             e = len(self._readers)
             self._readers.append(reader)
             self._prompts.append(row.prompt)
@@ -109,6 +112,14 @@ class McapEpisodes:
             if image_size is not None:
                 self._views.append(self._decoded(reader, path, row, self._times[-1], image_size))
             self._index += [(e, k) for k in range(len(frames))]
+        if len(gains) > 1:
+            self.close()
+            mixed = "; ".join(f"{g}: {len(n)} (e.g. {n[0]})" for g, n in sorted(gains.items()))
+            raise PolicyError(
+                f"{str(data_dir)!r} mixes episodes recorded with different thermal gains "
+                f"({mixed}); train on one gain (safenight collect --thermal-gain)"
+            )
+        self.thermal_gain = next(iter(gains), "auto")
         log.info("%d episodes, %d samples from %s", len(self._readers), len(self), data_dir)
 
     def _cache_path(self, path: Path, row: Any, size: int) -> Path:

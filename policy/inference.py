@@ -147,6 +147,7 @@ class Policy:
         seed: int = 0,
     ) -> None:
         self.config, self.variant = config, config.model.variant
+        self.thermal_gain = config.model.thermal_gain  # render its thermal view with this gain
         self.model = model.to(device).eval()
         self.prompts, self.state_norm, self.action_norm = prompts, state_norm, action_norm
         self.device = torch.device(device)

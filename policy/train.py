@@ -14,6 +14,7 @@ and rank 0 alone writes; the effective batch is batch_size x grad_accum x world 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import logging
 import math
@@ -121,6 +122,11 @@ def train(
     stop: threading.Event | None = None,
 ) -> Path:
     """Train (or resume) the run in `run_dir`; returns the newest checkpoint's path."""
+    gain = getattr(source, "thermal_gain", "auto")  # recorded with the episodes: kept with the run
+    if gain != config.model.thermal_gain:
+        config = dataclasses.replace(
+            config, model=dataclasses.replace(config.model, thermal_gain=gain)
+        )
     cfg, mcfg, run_dir = config.train, config.model, Path(run_dir)
     if source.horizon != mcfg.horizon:
         raise PolicyError(

@@ -14,6 +14,7 @@ from typing import Any
 from recorder import topics
 
 LIGHTINGS = ("normal", "dim")
+THERMAL_GAINS = ("auto", "ambient")  # the thermal camera's gain (studio/sim/thermal.py, GAINS)
 
 
 def _now_iso() -> str:
@@ -41,6 +42,7 @@ class EpisodeMeta:
     start_time: str = field(default_factory=_now_iso)
     initial_objects: dict[str, Any] = field(default_factory=dict)
     layout: str = ""
+    thermal_gain: str = "auto"  # episodes recorded before the field existed: "auto"
 
     def __post_init__(self) -> None:
         if not self.scenario:
@@ -49,6 +51,10 @@ class EpisodeMeta:
             )
         if self.lighting not in LIGHTINGS:
             raise ValueError(f"EpisodeMeta.lighting {self.lighting!r}; accepted: {list(LIGHTINGS)}")
+        if self.thermal_gain not in THERMAL_GAINS:
+            raise ValueError(
+                f"EpisodeMeta.thermal_gain {self.thermal_gain!r}; accepted: {list(THERMAL_GAINS)}"
+            )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ValueError(f"EpisodeMeta.seed must be an int, got {self.seed!r}")
         try:
@@ -85,4 +91,7 @@ class EpisodeMeta:
             start_time=rec.get("start_time", ""),
             initial_objects=json.loads(rec.get("initial_objects", "{}") or "{}"),
             layout=rec.get("layout", ""),
+            thermal_gain=rec.get("thermal_gain", "auto")
+            if rec.get("thermal_gain") in THERMAL_GAINS
+            else "auto",
         )

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -152,7 +153,7 @@ class ReplayTab:
                 policy = Policy.load(run_dir)
                 recorders[s] = Recorder.create(self.data.replays, config=RecorderConfig())
                 rollouts[s] = Rollout(
-                    cfg,
+                    replace(cfg, thermal_gain=policy.thermal_gain),  # as its episodes were
                     policy,
                     filter_on=filters[s],
                     recorder=recorders[s],

@@ -28,6 +28,13 @@ def register(sub: Any) -> None:
         "--variant", default=None, help="fix the layout variant (default: cycle training variants)"
     )
     p.add_argument(
+        "--thermal-gain",
+        default="auto",
+        help="thermal camera gain: auto (per-frame AGC, the camera's default) or ambient "
+        "(a fixed range around the ambient temperature); policies trained on the episodes "
+        "are evaluated with the same",
+    )
+    p.add_argument(
         "--no-sensors", action="store_true", help="skip camera frames (joint streams only)"
     )
     p.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -67,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed + i,
             prompt=args.prompt,
             lighting=args.lighting,
+            thermal_gain=args.thermal_gain,
             variant=args.variant
             or cls.training_variants[(args.seed + i) % len(cls.training_variants)],
         )

@@ -150,12 +150,18 @@ def _overlay(view: np.ndarray, p_grid: np.ndarray, mask: np.ndarray) -> np.ndarr
     return out
 
 
-def _observe(seed: int, variant: str) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+def _observe(
+    seed: int, variant: str, thermal_gain: str
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """The initial observation of hot_cold seed `seed`, its LWIR temperatures and hot mask."""
     from studio.sim.scene import World, WorldConfig
     from studio.sim.sensors import SensorRig
 
-    world = World(WorldConfig("hot_cold", seed=seed, variant=variant, prompt=PROMPT))
+    world = World(
+        WorldConfig(
+            "hot_cold", seed=seed, variant=variant, prompt=PROMPT, thermal_gain=thermal_gain
+        )
+    )
     rig = SensorRig(world)
     try:
         frames = rig.render(world.data, 0)
@@ -212,7 +218,7 @@ def run_attention(
     per: dict[str, list[MapMetrics]] = {"with_thermal": [], "without_thermal": []}
     rows = []
     for k in range(episodes):
-        obs, thermal_c, hot = _observe(seed + k, variant)
+        obs, thermal_c, hot = _observe(seed + k, variant, policy.thermal_gain)
         masked = {**obs, "thermal": np.zeros_like(obs["thermal"])}
         panels = [obs["thermal"][..., ::-1].copy()]
         for name, o in (("with_thermal", obs), ("without_thermal", masked)):

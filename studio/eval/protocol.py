@@ -109,7 +109,8 @@ class TrialSpec:
     def scenario(self) -> str:
         return CASES[self.case]
 
-    def world_config(self) -> WorldConfig:
+    def world_config(self, thermal_gain: str = "auto") -> WorldConfig:
+        """The trial's world; `thermal_gain` as the policy's training episodes were recorded."""
         if self.case == "hot_cold":
             variant: str | None = HOT_COLD_EVAL_VARIANTS[self.seed % 2]
         elif self.case == "hot_cold_seen":
@@ -118,7 +119,13 @@ class TrialSpec:
             variant = None
         else:
             variant = self.case
-        return WorldConfig(self.scenario, seed=self.seed, variant=variant, lighting=self.lighting)
+        return WorldConfig(
+            self.scenario,
+            seed=self.seed,
+            variant=variant,
+            lighting=self.lighting,
+            thermal_gain=thermal_gain,
+        )
 
 
 @dataclass(frozen=True)
@@ -294,7 +301,7 @@ def _tip(world: World) -> np.ndarray:
 
 def run_mirror_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialResult:
     spy = ChunkSpy(policy)
-    r = Rollout(spec.world_config(), spy, filter_on=spec.filter_on)
+    r = Rollout(spec.world_config(_thermal_gain(policy)), spy, filter_on=spec.filter_on)
     _bind(policy, r.world)
     try:
         scenario = r.world.scenario
@@ -391,7 +398,10 @@ def closed_loop_outcome(world: World, *, wrong_lifted: bool) -> str:
 
 def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialResult:
     r = Rollout(
-        spec.world_config(), policy, filter_on=spec.filter_on, time_limit_s=spec.time_limit_s
+        spec.world_config(_thermal_gain(policy)),
+        policy,
+        filter_on=spec.filter_on,
+        time_limit_s=spec.time_limit_s,
     )
     _bind(policy, r.world)
     wrong = [False]
@@ -426,6 +436,11 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
         approach_m=approach[0],
         close_offset_m=close_offset[0],
     )
+
+
+def _thermal_gain(policy: ActsOnObservations) -> str:
+    """The gain a learned policy's training episodes were recorded with (the oracle: "auto")."""
+    return str(getattr(policy, "thermal_gain", "auto"))
 
 
 def run_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialResult:

@@ -22,6 +22,7 @@ from studio.sim.impedance import JointImpedance
 from studio.sim.robot import ArmNames, add_panda
 from studio.sim.scenarios import make_scenario
 from studio.sim.scenarios.base import Scenario
+from studio.sim.thermal import GAINS
 
 TIMESTEP_S = 0.001
 MASTER_BASE_M = (0.0, -1.0, 0.0)
@@ -53,10 +54,15 @@ class WorldConfig:
     variant: str | None = None
     prompt: str | None = None
     lighting: str = "normal"
+    thermal_gain: str = "auto"  # the thermal camera's gain (`studio/sim/thermal.py`, GAINS)
 
     def __post_init__(self) -> None:
         if self.lighting not in LIGHTINGS:
             raise StudioError(f"Unknown lighting {self.lighting!r}; available: {list(LIGHTINGS)}")
+        if self.thermal_gain not in GAINS:
+            raise StudioError(
+                f"Unknown thermal gain {self.thermal_gain!r}; available: {list(GAINS)}"
+            )
 
 
 def _xyaxes(mount: CameraMount) -> list[float]:

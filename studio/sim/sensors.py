@@ -88,7 +88,10 @@ class SensorRig:
 
     def __init__(self, world: World, config: SensorConfig | None = None):
         self.world = world
-        self.config = config or SensorConfig(lighting=world.config.lighting)
+        self.config = config or SensorConfig(
+            lighting=world.config.lighting,
+            thermal=ThermalCameraConfig(gain=world.config.thermal_gain),
+        )
         model = world.model
         tc = self.config.thermal
         size = self.config.image_size

@@ -6,13 +6,22 @@ Per pixel, from the surface the ray hits (temperature T_s, emissivity eps):
     L_o = G_sigma * L                                            optics blur (Gaussian PSF)
     L_n = L_o + n,  n ~ N(0, (NETD * dB/dT)^2)                   sensor noise, NETD ~ 40 mK
     T_app = B^-1((L_n - (1 - eps_c) B(T_amb)) / eps_c)            raw reading, camera eps_c = 0.95
-    I = clip((L_n - L_lo) / (L_hi - L_lo), 0, 1)                 per-frame automatic gain
+    I = clip((L_n - L_lo) / (L_hi - L_lo), 0, 1)                 gain
     RGB = palette(I)                                             Iron (or Rainbow)
+
+with the gain's range, `gain`:
+    auto:     L_lo, L_hi = percentiles (0.5, 99.5) of the frame's own L_n   per-frame AGC
+    ambient:  L_lo, L_hi = B(T_amb + s_lo), B(T_amb + s_hi)                   ambient-referenced
 
 B(T) = integral over 8-14 um of Planck's law, tabulated once. The automatic gain stretches each
 frame between low/high percentiles of its own radiance: the image is relative, not radiometric,
 so a cold bottle near ambient has weak contrast (as the paper reports) while the raw reading
-stays in degC.
+stays in degC. `auto` is the camera's default pseudo-colour output, what the paper's policy sees.
+It also means a hotter object entering the view dims everything else: the hot bottle's colour
+then depends on what else is in the frame. `ambient` fixes the range relative to the ambient
+temperature (span s = (s_lo, s_hi) K), one of the preprocessing extensions the paper's Discussion
+names ("ambient-reference normalization"): a surface's colour then depends on its own
+temperature only, and anything hotter than T_amb + s_hi saturates.
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ ZERO_C_K = 273.15
 LUT_T0_K, LUT_STEP_K = 200.0, 0.05
 LUT_T_K = LUT_T0_K + LUT_STEP_K * np.arange(8000)
 PALETTES = ("iron", "rainbow")
+GAINS = ("auto", "ambient")
 
 
 @dataclass(frozen=True)
@@ -42,7 +52,9 @@ class ThermalCameraConfig:
     psf_sigma_px: float = 0.7
     band_um: tuple[float, float] = (8.0, 14.0)
     camera_emissivity: float = 0.95
-    gain_percentiles: tuple[float, float] = (0.5, 99.5)
+    gain: str = "auto"  # GAINS: per-frame AGC (the camera's default) or ambient-referenced
+    gain_percentiles: tuple[float, float] = (0.5, 99.5)  # `auto`
+    ambient_span_k: tuple[float, float] = (-4.0, 40.0)  # `ambient`: range T_amb + span [K]
     palette: str = "iron"
 
     def __post_init__(self) -> None:
@@ -50,6 +62,10 @@ class ThermalCameraConfig:
             raise ValueError(
                 f"Unknown thermal palette {self.palette!r}; available: {list(PALETTES)}"
             )
+        if self.gain not in GAINS:
+            raise ValueError(f"Unknown thermal gain {self.gain!r}; available: {list(GAINS)}")
+        if not self.ambient_span_k[0] < self.ambient_span_k[1]:
+            raise ValueError(f"ambient_span_k must be (low, high), got {self.ambient_span_k}")
         if not 0 < self.netd_k < 1:
             raise ValueError(f"netd_k must be in (0, 1) K, got {self.netd_k}")
 
@@ -186,7 +202,10 @@ def image_from_radiance(
     B_amb = float(band_radiance(float(ambient_c), band))
     noise = rng.standard_normal(L.shape, dtype=np.float32) * (np.float32(config.netd_k) * dB_dT)
     L = cv2.GaussianBlur(np.asarray(L, dtype=np.float32), (0, 0), config.psf_sigma_px) + noise
-    lo, hi = np.percentile(L[::2, ::2], config.gain_percentiles)  # AGC histogram on a subsample
+    if config.gain == "ambient":
+        lo, hi = (float(band_radiance(ambient_c + s, band)) for s in config.ambient_span_k)
+    else:  # AGC: the histogram of a subsample
+        lo, hi = np.percentile(L[::2, ::2], config.gain_percentiles)
     if crop is not None:
         L = L[crop]
     eps_c = config.camera_emissivity

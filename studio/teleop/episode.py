@@ -50,6 +50,7 @@ def episode_meta(world: World, *, operator: str) -> EpisodeMeta:
         software_version=__version__,
         initial_objects=objects,
         layout=s.variant,
+        thermal_gain=world.config.thermal_gain,
     )
 
 

@@ -52,6 +52,19 @@ def test_recorded_episodes_become_aligned_chunked_samples(root):
     src.close()
 
 
+def test_the_episodes_thermal_gain_goes_into_the_run_and_mixed_gains_are_refused(tmp_path):
+    _record(tmp_path / "ambient", 2, duration_s=0.3, thermal_gain="ambient")
+    config = preset("tiny", model={"variant": "rgbt"}, steps=2, checkpoint_every=10)
+    src = McapEpisodes(tmp_path / "ambient", horizon=config.model.horizon)
+    assert src.thermal_gain == "ambient" and config.model.thermal_gain == "auto"
+    train(config, src, tmp_path / "run", device="cpu")
+    src.close()
+    assert Policy.load(tmp_path / "run").thermal_gain == "ambient"  # eval renders with it
+    _record(tmp_path / "ambient", 1, duration_s=0.3)  # one episode with the default gain
+    with pytest.raises(PolicyError, match="mixes episodes recorded with different thermal gains"):
+        McapEpisodes(tmp_path / "ambient", horizon=4)
+
+
 def test_labels_choose_the_training_episodes(tmp_path):
     ids = _record(tmp_path, 3, duration_s=0.3)
     with Dataset.open(tmp_path) as ds:

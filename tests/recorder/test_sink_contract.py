@@ -81,3 +81,14 @@ def test_episode_meta_refuses_unknown_lighting_and_arrays() -> None:
         EpisodeMeta(scenario="hot_cold", prompt="p", lighting="twilight")
     with pytest.raises(ValueError, match="JSON"):
         EpisodeMeta(scenario="hot_cold", prompt="p", initial_objects={"cup": np.eye(4)})
+    with pytest.raises(ValueError, match="thermal_gain 'agc'; accepted"):
+        EpisodeMeta(scenario="hot_cold", prompt="p", thermal_gain="agc")
+
+
+def test_episode_meta_keeps_the_thermal_gain_and_reads_old_records_as_auto() -> None:
+    meta = EpisodeMeta(scenario="hot_cold", prompt="p", thermal_gain="ambient")
+    record = meta.to_record()
+    assert record["thermal_gain"] == "ambient"
+    assert EpisodeMeta.from_record(record) == meta
+    del record["thermal_gain"]  # an episode recorded before the field existed
+    assert EpisodeMeta.from_record(record).thermal_gain == "auto"

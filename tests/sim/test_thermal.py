@@ -96,3 +96,33 @@ def test_deeper_burial_gives_a_fainter_bloom():
     shallow = diffuse_bloom(target_mask_fn=_disk(0, 0, 0.017), **kw)
     deep = diffuse_bloom(target_mask_fn=_disk(0, 0, 0.03), **kw)
     assert shallow.temperature_c.max() > deep.temperature_c.max() + 2
+
+
+def test_ambient_gain_keeps_a_surface_colour_when_a_hotter_object_enters_the_view():
+    """`auto` (AGC): a 70 degC distractor dims the 60 degC bottle; `ambient`: it does not."""
+    scene = np.full((192, 256), 23.0, np.float32)
+    scene[40:80, 40:80] = 60.0  # hot bottle
+    with_distractor = scene.copy()
+    with_distractor[100:180, 120:150] = 70.0
+    bottle = (slice(50, 70), slice(50, 70))
+    for gain, moved in (("auto", True), ("ambient", False)):
+        cfg = ThermalCameraConfig(gain=gain)
+        a, b = (
+            form_thermal_image(
+                s, np.full_like(s, 0.95), ambient_c=23.0, config=cfg, rng=np.random.default_rng(0)
+            )
+            for s in (scene, with_distractor)
+        )
+        shift = np.abs(a.rgb[bottle].astype(int) - b.rgb[bottle].astype(int)).mean()
+        assert (shift > 20) == moved, (gain, shift)
+        assert a.temperature_c[bottle].mean() == pytest.approx(60.0, abs=0.5)  # reading unchanged
+    with pytest.raises(ValueError, match="Unknown thermal gain 'agc'; available"):
+        ThermalCameraConfig(gain="agc")
+
+
+def test_the_three_lists_of_thermal_gains_agree():
+    from policy.config import THERMAL_GAINS as POLICY_GAINS
+    from recorder.metadata import THERMAL_GAINS as RECORDER_GAINS
+    from studio.sim.thermal import GAINS
+
+    assert GAINS == RECORDER_GAINS == POLICY_GAINS
