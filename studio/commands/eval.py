@@ -101,6 +101,13 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
     )
+    p.add_argument(
+        "--thermal-gain",
+        default="auto",
+        choices=("auto", "ambient"),
+        help="thermal camera gain of the demonstrations (and so of the evaluation): auto "
+        "(per-frame AGC, the paper's) or ambient (ambient-referenced; default out gets -ambient)",
+    )
     p.add_argument("--docs", type=Path, default=None, help="also write the Markdown report here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_reproduce)
@@ -334,7 +341,10 @@ def run_reproduce(args: argparse.Namespace) -> int:
     _check_jobs(args)
     cfg = PipelineConfig(
         scenario=args.scenario,
-        out_dir=args.out or Path("out") / "reproduce" / args.scenario,
+        out_dir=args.out
+        or Path("out")
+        / "reproduce"
+        / (args.scenario + ("" if args.thermal_gain == "auto" else f"-{args.thermal_gain}")),
         preset=args.preset,
         episodes=args.episodes,
         steps=args.steps,
@@ -345,6 +355,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         seed=args.seed,
         device=args.device,
         time_limit_s=args.time_limit,
+        thermal_gain=args.thermal_gain,
     )
     with _bar(args.json) as bar:
         tasks: dict[str, Any] = {}

@@ -21,6 +21,7 @@ from typing import Any
 from studio.errors import StudioError
 from studio.eval.protocol import CASES, LIGHTINGS, PAPER_CASES
 from studio.eval.sweep import VARIANTS
+from studio.sim.thermal import GAINS
 
 log = logging.getLogger(__name__)
 
@@ -58,8 +59,13 @@ class PipelineConfig:
     seed: int = 0
     device: str = "cpu"
     time_limit_s: float | None = None
+    thermal_gain: str = "auto"  # of the collected demonstrations (studio/sim/thermal.py)
 
     def __post_init__(self) -> None:
+        if self.thermal_gain not in GAINS:
+            raise StudioError(
+                f"Unknown thermal gain {self.thermal_gain!r}; available: {list(GAINS)}"
+            )
         if self.scenario not in set(CASES.values()):
             raise StudioError(
                 f"Unknown scenario {self.scenario!r}; available: {sorted(set(CASES.values()))}"
@@ -105,7 +111,12 @@ def collect(cfg: PipelineConfig, progress: Progress) -> int:
     with recorder:
         for i in range(have, cfg.episodes):
             seed = cfg.seed + i
-            world = WorldConfig(cfg.scenario, seed=seed, variant=training[seed % len(training)])
+            world = WorldConfig(
+                cfg.scenario,
+                seed=seed,
+                variant=training[seed % len(training)],
+                thermal_gain=cfg.thermal_gain,
+            )
             out = run_scripted_episode(world, recorder=recorder)
             progress("collect", i + 1, cfg.episodes, "ok" if out.success else "failed")
     return todo

@@ -198,6 +198,20 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
 
 
+def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_path, capsys):
+    from policy.inference import Policy
+    from recorder.reader import EpisodeReader
+
+    argv = ["reproduce", "--scenario", "mirror", "--preset", "tiny", "--out", str(tmp_path)]
+    argv += ["--episodes", "1", "--steps", "2", "--trials", "1", "--variants", "rgbt", "--json"]
+    assert main([*argv, "--thermal-gain", "ambient"]) == 0
+    capsys.readouterr()
+    (episode,) = (tmp_path / "data" / "mirror").glob("*.mcap")
+    with EpisodeReader.open(episode) as ep:
+        assert ep.meta is not None and ep.meta.thermal_gain == "ambient"
+    assert Policy.load(tmp_path / "runs" / "mirror" / "rgbt").thermal_gain == "ambient"
+
+
 def test_reproduce_trains_buried_with_keypoint_fourier_features_on_the_cpu_preset():
     from policy.config import preset
     from studio.eval.pipeline import scenario_model
