@@ -104,7 +104,6 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--thermal-gain",
         default="auto",
-        choices=("auto", "ambient"),
         help="thermal camera gain of the demonstrations (and so of the evaluation): auto "
         "(per-frame AGC, the paper's) or ambient (ambient-referenced; default out gets -ambient)",
     )

@@ -210,6 +210,10 @@ def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_pat
     with EpisodeReader.open(episode) as ep:
         assert ep.meta is not None and ep.meta.thermal_gain == "ambient"
     assert Policy.load(tmp_path / "runs" / "mirror" / "rgbt").thermal_gain == "ambient"
+    bad = tmp_path / "bad"
+    assert main([*argv[:6], str(bad), "--thermal-gain", "agc"]) == 2  # before anything is made
+    assert "Unknown thermal gain 'agc'; available: ['auto', 'ambient']" in capsys.readouterr().err
+    assert not bad.exists()
 
 
 def test_reproduce_trains_buried_with_keypoint_fourier_features_on_the_cpu_preset():
