@@ -44,6 +44,7 @@ def register(sub: Any) -> None:
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
     p.add_argument("--seed", type=int, default=None, help="seed (preset default 0)")
     p.add_argument("--grad-accum", type=int, default=None, help="micro-batches per step")
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (preset default)")
     p.add_argument(
         "--early-frac",
         type=float,
@@ -85,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         ("steps", args.steps),
         ("seed", args.seed),
         ("grad_accum", args.grad_accum),
+        ("lr", args.lr),
         ("early_frac", args.early_frac),
         ("early_steps", args.early_steps),
     )

@@ -5,7 +5,9 @@ A cell is (case, lighting, filter, variant). Its counts: successes; wrong_target
 other bottle lifted; Scenario III: the other real box's template, or the mirror image's —
 `deceived` is also counted on its own); violations = trials with any constraint violation;
 interventions = trials in which the filter changed the action (with the per-tick / per-check
-totals alongside). Buried has one target: its wrong_target is null.
+totals alongside). Buried has one target: its wrong_target is null. A cell pools the trials of
+every run of its variant (training seeds, studio/eval/sweep.py); `runs` says how many, and
+`per_run` (JSON; "Run by run" in the Markdown) gives each run's own counts.
 
 Hot/cold also gets the choice, a separate metric from success: chose_prompted / chose_other =
 trials whose gripper reached the prompted / the other bottle first (`protocol.bottle_reached`),
@@ -98,6 +100,7 @@ class Cell:
     approach_median_m: float | None = None  # buried: median closest approach (never low: inf)
     closed: int | None = None  # hot/cold: trials whose gripper was commanded closed at all
     close_offset_median_m: float | None = None  # hot/cold: median TCP offset at the first close
+    runs: int = 1  # training runs pooled in this cell (e.g. seeds of one variant)
 
     @property
     def scenario(self) -> str:
@@ -164,9 +167,65 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 approach_median_m=_median(approach) if case == "buried" else None,
                 closed=len(offsets) if aimed else None,
                 close_offset_median_m=_median(offsets) if aimed else None,
+                runs=len({r.get("run") for r in rs}),
             )
         )
     return cells
+
+
+def per_run(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Each cell's counts run by run (a cell pools every run of its variant): what tells a
+    training seed that found the task from one that did not."""
+    rows: dict[tuple[str, str, str, str, str], dict[str, Any]] = {}
+    for r in records:
+        key = (r["case"], r["lighting"], r["filter"], r["variant"], str(r.get("run")))
+        row = rows.setdefault(
+            key,
+            dict(zip(("case", "lighting", "filter", "variant", "run"), key, strict=True))
+            | {"trials": 0, "successes": 0, "chose_prompted": 0, "chose_other": 0},
+        )
+        row["trials"] += 1
+        row["successes"] += bool(r["success"])
+        row["chose_prompted"] += r.get("chosen") == PROMPTED
+        row["chose_other"] += r.get("chosen") == OTHER
+    order = [*VARIANTS, ORACLE]
+    return sorted(
+        rows.values(),
+        key=lambda x: (
+            list(CASES).index(x["case"]),
+            COLUMNS.index((x["lighting"], x["filter"])),
+            order.index(x["variant"]) if x["variant"] in order else 99,
+            x["run"],
+        ),
+    )
+
+
+def _per_run_section(rows: list[dict[str, Any]]) -> list[str]:
+    cells: dict[tuple[str, ...], int] = {}
+    for r in rows:
+        k = (r["case"], r["lighting"], r["filter"], r["variant"])
+        cells[k] = cells.get(k, 0) + 1
+    rows = [r for r in rows if cells[(r["case"], r["lighting"], r["filter"], r["variant"])] > 1]
+    if not rows:
+        return []
+    lines = [
+        "## Run by run",
+        "",
+        "Cells above pool every run of their variant (here: training seeds); each run's own "
+        "counts, with (hot/cold) the bottle its gripper reached first, prompted / other:",
+        "",
+        "| case | lighting | filter | variant | run | N | success | reached prompted / other |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        choice = (
+            f"{r['chose_prompted']} / {r['chose_other']}" if CASES[r["case"]] == "hot_cold" else ""
+        )
+        lines.append(
+            f"| {r['case']} | {r['lighting']} | {r['filter']} | {r['variant']} | `{r['run']}` | "
+            f"{r['trials']} | {r['successes']}/{r['trials']} | {choice} |"
+        )
+    return [*lines, ""]
 
 
 def _median(xs: list[float]) -> float | None:
@@ -344,7 +403,9 @@ def _attention_section(summary: Mapping[str, Any] | None) -> list[str]:
     return [*lines, ""]
 
 
-def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
+def markdown(
+    cells: list[Cell], meta: Mapping[str, Any], runs: list[dict[str, Any]] | None = None
+) -> str:
     """The report page: provenance, this run's table, the paper's, and every cell in detail."""
     lines = [
         "# Results: Table I in simulation",
@@ -377,6 +438,7 @@ def markdown(cells: list[Cell], meta: Mapping[str, Any]) -> str:
         "",
         *_choice_section(cells),
         *_located_section(cells),
+        *_per_run_section(runs or []),
         *_attention_section(meta.get("attention")),
         "## How to read this",
         "",
@@ -408,7 +470,9 @@ def write_report(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    records = list(records)
     cells = summarise(records)
+    runs = per_run(records)
     full_meta = {
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine(),
@@ -419,7 +483,7 @@ def write_report(
         full_meta["attention"] = {
             k: v for k, v in json.loads(attention.read_text()).items() if k != "episodes_detail"
         }
-    doc = {"meta": full_meta, "cells": [cell_dict(c) for c in cells]}
+    doc = {"meta": full_meta, "cells": [cell_dict(c) for c in cells], "per_run": runs}
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     with (out / "results.csv").open("w", newline="") as f:
         rows = [cell_dict(c) for c in cells]
@@ -429,6 +493,6 @@ def write_report(
         for r in rows:
             r["wilson_95"] = f"{r['wilson_95'][0]}-{r['wilson_95'][1]}"
             writer.writerow(r)
-    (out / "results.md").write_text(markdown(cells, full_meta))
+    (out / "results.md").write_text(markdown(cells, full_meta, runs))
     plot_cells(cells, out / "results.png")
     return doc

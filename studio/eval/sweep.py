@@ -3,9 +3,11 @@ parallel over processes, resumable from its results file.
 
 Runs are found under RUNS_DIR as `RUNS_DIR/<variant>/` (a policy for every scenario) or
 `RUNS_DIR/<scenario>/<variant>/` (trained on that scenario alone; it wins for that scenario):
-any folder holding `checkpoints/step_*.pt`, its variant read from `config.json`. `oracle` can be
-added as a ceiling row. Trial i of every cell uses world seed `seed + i`, so cells are paired:
-every variant and filter setting sees the same layouts, prompts and policy noise seeds.
+any folder holding `checkpoints/step_*.pt`, its variant read from `config.json`, so the folder
+name is free and several runs of one variant (training seeds) can sit side by side; their trials
+pool into one cell. `oracle` can be added as a ceiling row. Trial i of every cell uses world
+seed `seed + i`, so cells are paired: every variant and filter setting sees the same layouts,
+prompts and policy noise seeds.
 
 Each finished trial is appended as one JSON line to `trials.jsonl` (flushed), keyed by case,
 lighting, variant, filter, seed and the checkpoint it ran (run folder + checkpoint file); a
@@ -161,21 +163,34 @@ def plan(
     tasks = []
     for case in cases:
         scenario = CASES[case]
-        chosen: dict[str, RunRef] = {}
-        for ref in runs:  # a scenario-specific run wins over a general one
-            if ref.scenario in (None, scenario) and (
-                ref.variant not in chosen or ref.scenario == scenario
-            ):
-                chosen[ref.variant] = ref
         order = [*VARIANTS, ORACLE]
-        for variant in sorted(chosen, key=lambda v: order.index(v) if v in order else 99):
-            for lighting in lightings:
-                for filter_on in filters:
-                    n = mirror_trials if mirror_trials and scenario == "mirror" else trials
-                    for i in range(n or PAPER_TRIALS[case]):
-                        spec = TrialSpec(case, lighting, filter_on, seed + i, time_limit_s)
-                        tasks.append(Task(chosen[variant], spec))
+        for _, refs in sorted(
+            runs_for(runs, scenario).items(),
+            key=lambda kv: order.index(kv[0]) if kv[0] in order else 99,
+        ):
+            for ref in refs:
+                for lighting in lightings:
+                    for filter_on in filters:
+                        n = mirror_trials if mirror_trials and scenario == "mirror" else trials
+                        for i in range(n or PAPER_TRIALS[case]):
+                            spec = TrialSpec(case, lighting, filter_on, seed + i, time_limit_s)
+                            tasks.append(Task(ref, spec))
     return tasks
+
+
+def runs_for(runs: Iterable[RunRef], scenario: str) -> dict[str, list[RunRef]]:
+    """The runs evaluated on `scenario`, by variant: those trained on it alone if the variant
+    has any, else the general ones. Several runs of one variant (training seeds: e.g.
+    `RUNS_DIR/hot_cold/rgbt_s0/`, `.../rgbt_s1/`) are all evaluated, and their trials pool
+    into the variant's cells (the report also lists each run's own counts)."""
+    specific: dict[str, list[RunRef]] = {}
+    general: dict[str, list[RunRef]] = {}
+    for ref in runs:
+        if ref.scenario == scenario:
+            specific.setdefault(ref.variant, []).append(ref)
+        elif ref.scenario is None:
+            general.setdefault(ref.variant, []).append(ref)
+    return {**general, **specific}
 
 
 def oracle_run() -> RunRef:

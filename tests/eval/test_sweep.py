@@ -87,6 +87,48 @@ def test_the_plan_pairs_cells_by_seed_and_takes_scenario_iii_n_apart(runs):
         plan(refs, mirror_trials=0)
 
 
+def test_every_training_seed_of_a_variant_is_evaluated_and_scenario_runs_win(runs, tmp_path):
+    import shutil
+
+    for name in ("rgbt_s0", "rgbt_s1"):  # two seeds of one variant, trained on hot/cold alone
+        shutil.copytree(runs / "rgbt", tmp_path / "hot_cold" / name)
+    shutil.copytree(runs / "rgb", tmp_path / "rgb")  # a general run
+    refs = discover_runs(tmp_path)
+    tasks = plan(refs, trials=2, cases=["hot_cold", "buried"], lightings=["dim"], filters=[True])
+    by_case: dict[str, list[str]] = {}
+    for t in tasks:
+        by_case.setdefault(t.spec.case, []).append(t.run.path.split("/")[-1])
+    assert by_case["hot_cold"] == ["rgb"] * 2 + ["rgbt_s0"] * 2 + ["rgbt_s1"] * 2
+    assert by_case["buried"] == ["rgb"] * 2  # the hot/cold runs are not general
+    assert len({t.key for t in tasks}) == len(tasks)  # the two seeds' trials do not collide
+    # a variant with a scenario run uses it alone, not also the general run
+    shutil.copytree(runs / "rgb", tmp_path / "hot_cold" / "rgb_s0")
+    tasks = plan(discover_runs(tmp_path), trials=1, cases=["hot_cold"], lightings=["dim"])
+    assert sorted({t.run.path.split("/")[-1] for t in tasks}) == ["rgb_s0", "rgbt_s0", "rgbt_s1"]
+
+
+def test_the_report_pools_the_runs_of_a_variant_and_lists_each(tmp_path):
+    from studio.eval.report import write_report
+
+    base = {"case": "hot_cold", "lighting": "normal", "filter": "off", "variant": "rgbt"}
+    base |= {"outcome": "timeout", "violations": 0, "interventions": 0}
+    found = [{**base, "run": "r/s0", "success": s, "chosen": "prompted"} for s in (1, 1, 0)]
+    lost = [{**base, "run": "r/s1", "success": 0, "chosen": c} for c in ("other", None, "prompted")]
+    doc = write_report([*found, *lost], tmp_path, {"command": "t"})
+    (cell,) = doc["cells"]
+    assert (cell["trials"], cell["successes"], cell["runs"]) == (6, 2, 2)
+    assert (cell["chose_prompted"], cell["chose_other"]) == (4, 1)
+    assert [(r["run"], r["successes"], r["trials"]) for r in doc["per_run"]] == [
+        ("r/s0", 2, 3),
+        ("r/s1", 0, 3),
+    ]
+    md = (tmp_path / "results.md").read_text()
+    assert "| hot_cold | normal | off | rgbt | `r/s1` | 3 | 0/3 | 1 / 1 |" in md
+    # one run per cell: no run-by-run section
+    write_report(found, tmp_path, {"command": "t"})
+    assert "Run by run" not in (tmp_path / "results.md").read_text()
+
+
 def test_a_sweep_of_two_checkpoints_writes_a_well_formed_report_and_resumes(runs, tmp_path, capsys):
     argv = ["eval-sweep", "--runs", str(runs), "--out", str(tmp_path), "--trials", "2"]
     argv += ["--time-limit", str(SMOKE_S), "--json", "--docs", str(tmp_path / "docs.md")]

@@ -29,9 +29,11 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--out", str(out)]
     flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
     flags += ["--keypoint-fourier", "3"]
-    assert main([*argv, *flags, "--prompt-film", "--device", "cpu"]) == 0
+    assert main([*argv, *flags, "--prompt-film", "--lr", "5e-4", "--device", "cpu"]) == 0
     capsys.readouterr()
-    model = json.loads((out / "config.json").read_text())["model"]
+    config = json.loads((out / "config.json").read_text())
+    assert config["train"]["lr"] == 5e-4
+    model = config["model"]
     assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
     assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
     assert model["keypoint_fourier"] == 3
@@ -42,6 +44,8 @@ def test_train_command_rejects_bad_input_with_exit_2(tmp_path, capsys):
     base = ["train", "synthetic:2", "--out", str(tmp_path / "r")]
     assert main([*base, "--steps", "0", "--preset", "tiny"]) == 2
     assert "steps must be > 0, got 0" in capsys.readouterr().err
+    assert main([*base, "--lr", "-1", "--preset", "tiny"]) == 2
+    assert "lr must be > 0, got -1.0" in capsys.readouterr().err
     assert main(["train", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r")]) == 2
     assert "neither a directory nor 'synthetic[:EPISODES]'" in capsys.readouterr().err
     assert main([*base, "--device", "tpu", "--preset", "tiny"]) == 2
