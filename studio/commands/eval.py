@@ -9,6 +9,7 @@ import argparse
 import json
 import shlex
 import sys
+from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -274,9 +275,17 @@ def run_sweep(args: argparse.Namespace) -> int:
         )
     if not records:
         raise StudioError(f"no finished trials of this sweep in {str(out / TRIALS_FILE)!r}")
+    pooled = max(
+        Counter(
+            (t.spec.case, t.spec.lighting, t.spec.filter_on, t.run.variant, t.spec.seed)
+            for t in tasks
+        ).values(),
+        default=1,
+    )
     meta = {
         "command": _command_line(),
         "trials_per_cell": _trials_text(args.trials, args.mirror_trials)
+        + (f" per run; a cell pools up to {pooled} runs of its variant" if pooled > 1 else "")
         + (
             f"; reported part-way: {len(tasks) - len(records)} of {len(tasks)} planned trials "
             "not run (see N per cell)"

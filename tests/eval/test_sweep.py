@@ -107,6 +107,20 @@ def test_every_training_seed_of_a_variant_is_evaluated_and_scenario_runs_win(run
     assert sorted({t.run.path.split("/")[-1] for t in tasks}) == ["rgb_s0", "rgbt_s0", "rgbt_s1"]
 
 
+def test_a_sweep_over_two_seeds_of_a_variant_says_its_cells_pool_them(runs, tmp_path, capsys):
+    import shutil
+
+    for name in ("rgbt_s0", "rgbt_s1"):
+        shutil.copytree(runs / "rgbt", tmp_path / "runs" / "hot_cold" / name)
+    argv = ["eval-sweep", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "report")]
+    argv += ["--cases", "hot_cold", "--lightings", "normal", "--filters", "on", "--trials", "1"]
+    assert main([*argv, "--time-limit", str(SMOKE_S), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["trials"] == 2
+    md = (tmp_path / "report" / "results.md").read_text()
+    assert "per run; a cell pools up to 2 runs of its variant" in md
+    assert "## Run by run" in md and md.count("| hot_cold | normal | on | rgbt | `") == 2
+
+
 def test_the_report_pools_the_runs_of_a_variant_and_lists_each(tmp_path):
     from studio.eval.report import write_report
 
