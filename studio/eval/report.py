@@ -120,15 +120,7 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
     groups: dict[tuple[str, str, str, str], list[Mapping[str, Any]]] = {}
     for r in records:
         groups.setdefault((r["case"], r["lighting"], r["filter"], r["variant"]), []).append(r)
-    order = [*VARIANTS, ORACLE]
-    keys = sorted(
-        groups,
-        key=lambda k: (
-            list(CASES).index(k[0]),
-            COLUMNS.index((k[1], k[2])),
-            order.index(k[3]) if k[3] in order else 99,
-        ),
-    )
+    keys = sorted(groups, key=lambda k: _table_order(*k))
     cells = []
     for case, lighting, filter_, variant in keys:
         rs = groups[(case, lighting, filter_, variant)]
@@ -173,39 +165,32 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
     return cells
 
 
-def per_run(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Each cell's counts run by run (a cell pools every run of its variant): what tells a
-    training seed that found the task from one that did not."""
-    rows: dict[tuple[str, str, str, str, str], dict[str, Any]] = {}
-    for r in records:
-        key = (r["case"], r["lighting"], r["filter"], r["variant"], str(r.get("run")))
-        row = rows.setdefault(
-            key,
-            dict(zip(("case", "lighting", "filter", "variant", "run"), key, strict=True))
-            | {"trials": 0, "successes": 0, "chose_prompted": 0, "chose_other": 0},
-        )
-        row["trials"] += 1
-        row["successes"] += bool(r["success"])
-        row["chose_prompted"] += r.get("chosen") == PROMPTED
-        row["chose_other"] += r.get("chosen") == OTHER
+def _table_order(case: str, lighting: str, filter_: str, variant: str) -> tuple[int, int, int]:
     order = [*VARIANTS, ORACLE]
-    return sorted(
-        rows.values(),
-        key=lambda x: (
-            list(CASES).index(x["case"]),
-            COLUMNS.index((x["lighting"], x["filter"])),
-            order.index(x["variant"]) if x["variant"] in order else 99,
-            x["run"],
-        ),
+    return (
+        list(CASES).index(case),
+        COLUMNS.index((lighting, filter_)),
+        order.index(variant) if variant in order else 99,
     )
 
 
-def _per_run_section(rows: list[dict[str, Any]]) -> list[str]:
-    cells: dict[tuple[str, ...], int] = {}
-    for r in rows:
-        k = (r["case"], r["lighting"], r["filter"], r["variant"])
-        cells[k] = cells.get(k, 0) + 1
-    rows = [r for r in rows if cells[(r["case"], r["lighting"], r["filter"], r["variant"])] > 1]
+def per_run(records: Iterable[Mapping[str, Any]]) -> list[tuple[str, Cell]]:
+    """Each cell run by run, `(run, cell of that run's trials alone)` in table order: what tells
+    a training seed that found the task from one that did not."""
+    by_run: dict[str, list[Mapping[str, Any]]] = {}
+    for r in records:
+        by_run.setdefault(str(r.get("run")), []).append(r)
+    rows = [(run, cell) for run, rs in by_run.items() for cell in summarise(rs)]
+    return sorted(rows, key=lambda rc: (_table_order(*_cell_key(rc[1])), rc[0]))
+
+
+def _cell_key(c: Cell) -> tuple[str, str, str, str]:
+    return c.case, c.lighting, c.filter, c.variant
+
+
+def _per_run_section(cells: list[Cell], runs: list[tuple[str, Cell]]) -> list[str]:
+    pooled = {_cell_key(c) for c in cells if c.runs > 1}
+    rows = [(run, c) for run, c in runs if _cell_key(c) in pooled]
     if not rows:
         return []
     lines = [
@@ -217,13 +202,11 @@ def _per_run_section(rows: list[dict[str, Any]]) -> list[str]:
         "| case | lighting | filter | variant | run | N | success | reached prompted / other |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        choice = (
-            f"{r['chose_prompted']} / {r['chose_other']}" if CASES[r["case"]] == "hot_cold" else ""
-        )
+    for run, c in rows:
+        choice = "" if c.chose_prompted is None else f"{c.chose_prompted} / {c.chose_other}"
         lines.append(
-            f"| {r['case']} | {r['lighting']} | {r['filter']} | {r['variant']} | `{r['run']}` | "
-            f"{r['trials']} | {r['successes']}/{r['trials']} | {choice} |"
+            f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | `{run}` | "
+            f"{c.trials} | {c.successes}/{c.trials} | {choice} |"
         )
     return [*lines, ""]
 
@@ -404,7 +387,7 @@ def _attention_section(summary: Mapping[str, Any] | None) -> list[str]:
 
 
 def markdown(
-    cells: list[Cell], meta: Mapping[str, Any], runs: list[dict[str, Any]] | None = None
+    cells: list[Cell], meta: Mapping[str, Any], runs: list[tuple[str, Cell]] | None = None
 ) -> str:
     """The report page: provenance, this run's table, the paper's, and every cell in detail."""
     lines = [
@@ -438,7 +421,7 @@ def markdown(
         "",
         *_choice_section(cells),
         *_located_section(cells),
-        *_per_run_section(runs or []),
+        *_per_run_section(cells, runs or []),
         *_attention_section(meta.get("attention")),
         "## How to read this",
         "",
@@ -483,7 +466,11 @@ def write_report(
         full_meta["attention"] = {
             k: v for k, v in json.loads(attention.read_text()).items() if k != "episodes_detail"
         }
-    doc = {"meta": full_meta, "cells": [cell_dict(c) for c in cells], "per_run": runs}
+    doc = {
+        "meta": full_meta,
+        "cells": [cell_dict(c) for c in cells],
+        "per_run": [{"run": run, **cell_dict(c)} for run, c in runs],
+    }
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     with (out / "results.csv").open("w", newline="") as f:
         rows = [cell_dict(c) for c in cells]
