@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from policy.config import TEXT_ENCODERS, VISION_BACKBONES, ModelConfig, PolicyError
+from policy.config import TEXT_ENCODERS, VIEW_KEYS, VISION_BACKBONES, ModelConfig, PolicyError
 
 log = logging.getLogger(__name__)
 
@@ -118,7 +118,17 @@ class KeypointBackbone(VisionBackbone):
     with (u, v) in [-1, 1] image coordinates, e_k a learned keypoint embedding, tau learned and
     gamma(p) = (sin(2^l pi p), cos(2^l pi p)) for l < `keypoint_fourier` (empty at 0), the
     Fourier features of Tancik et al. 2020: an object moved 10 cm in a wide view moves p by only
-    ~0.03, which W must otherwise grow by ~1/lr optimiser steps before the head can read it."""
+    ~0.03, which W must otherwise grow by ~1/lr optimiser steps before the head can read it.
+
+    With `keypoint_cross_view` the maps of view v read every view's features at the cell,
+
+        A_k^v = softmax_ij( sum_w a_k^{vw}(F^w)(i, j) / tau )      (w over the V = 3 views)
+
+    (one 1x1 convolution over the V stacked feature maps, initialised block-diagonal: at step 0
+    each view reads only itself, as without it), while p_k and the pooled features stay view v's
+    own. The views are near-aligned (both cameras aim at the bench centre from 10 cm apart), so
+    "a bottle in RGB, not warm in thermal" is one linear read-out at a cell. Images arrive as
+    `(B * V, 3, S, S)`, the V views of each sample in a row."""
 
     pos: torch.Tensor
     octaves: torch.Tensor
@@ -139,7 +149,16 @@ class KeypointBackbone(VisionBackbone):
             nn.GELU(),
         )
         self.channels = c
-        self.attend = nn.Conv2d(c, cfg.vision_keypoints, 1)
+        self.views = len(VIEW_KEYS) if cfg.keypoint_cross_view else 1
+        K, V = cfg.vision_keypoints, self.views
+        self.attend = nn.Conv2d(c * V, K * V, 1)
+        if V > 1:  # block-diagonal start: view v's maps read view v, as a shared a_k would
+            own = nn.Conv2d(c, K, 1)
+            with torch.no_grad():
+                self.attend.weight.zero_()
+                for v in range(V):
+                    self.attend.weight[v * K : (v + 1) * K, v * c : (v + 1) * c] = own.weight
+                self.attend.bias.copy_(own.bias.repeat(V))
         self.log_tau = nn.Parameter(torch.tensor(math.log(cfg.keypoint_temperature)))
         octaves = torch.pi * 2.0 ** torch.arange(cfg.keypoint_fourier, dtype=torch.float32)
         self.register_buffer("octaves", octaves, persistent=False)
@@ -159,7 +178,11 @@ class KeypointBackbone(VisionBackbone):
         (`a_k(F * (1 + gain))`): where each keypoint looks then depends on, e.g., the prompt."""
         feats = self.net(images * 2.0 - 1.0)  # (N, C, h, w)
         where = feats if gain is None else feats * (1.0 + gain[:, :, None, None])
-        logits = self.attend(where).flatten(2) / self.log_tau.exp()  # (N, K, h * w)
+        N, C, h, w = feats.shape
+        if N % self.views:
+            raise PolicyError(f"cross-view keypoints need the {self.views} views of each sample")
+        logits = self.attend(where.reshape(N // self.views, self.views * C, h, w))
+        logits = logits.reshape(N, -1, h * w) / self.log_tau.exp()  # (N, K, h * w)
         maps, uv = spatial_softmax(logits, self.pos)
         pooled = maps @ feats.flatten(2).transpose(1, 2)
         return uv, pooled, maps.view(*maps.shape[:2], *feats.shape[2:])

@@ -79,6 +79,13 @@ class ModelConfig:
     # (a_k(F * (1 + gamma(p)))), so where each keypoint looks depends on the instruction and its
     # coordinates can say "the prompted bottle is on the left" directly (policy/model.py).
     prompt_keypoints: bool = False
+    # `keypoints` backbone only: each view's keypoints pick their cells from the features of all
+    # three views at that cell (the RGB-D and thermal cameras aim at the bench from ~10 cm apart:
+    # a bottle's centre lands 0.4-1.5 px apart in the 64 px views, under half a cell of the
+    # keypoint grid), not from their own view's alone: "a bottle in RGB that is not warm in
+    # thermal" (the cold bottle, near ambient) is then one linear read-out at a cell instead of
+    # a comparison the head must learn across tokens (policy/backbones.py).
+    keypoint_cross_view: bool = False
     # Centre the frozen prompt embeddings on the mean of the training prompts' (set by the
     # trainer, saved with the weights), as state and actions are standardised: the part the
     # prompts share says nothing about which object to take; what is left tells them apart.
@@ -135,8 +142,9 @@ class ModelConfig:
                 f"keypoints backbone needs image_size divisible by 4 and vision_keypoints >= 1, "
                 f"got {self.image_size}, {self.vision_keypoints}"
             )
-        if self.prompt_keypoints and self.backbone != "keypoints":
-            raise PolicyError(f"prompt_keypoints needs backbone 'keypoints', got {self.backbone!r}")
+        for flag in ("prompt_keypoints", "keypoint_cross_view"):
+            if getattr(self, flag) and self.backbone != "keypoints":
+                raise PolicyError(f"{flag} needs backbone 'keypoints', got {self.backbone!r}")
         if self.backbone == "cnn" and self.image_size % 8:
             raise PolicyError(
                 f"cnn backbone needs image_size divisible by 8, got {self.image_size}"

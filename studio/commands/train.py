@@ -22,6 +22,7 @@ _MODEL_SWITCHES = (
     ("--prompt-film", "FiLM the vision tokens by the prompt"),
     ("--prompt-keypoints", "keypoints backbone: the prompt steers where keypoints look"),
     ("--prompt-center", "centre prompt embeddings on the training prompts' mean"),
+    ("--keypoint-cross-view", "keypoints backbone: keypoints read all three views at a cell"),
 )
 _MODEL_OVERRIDES = (
     "backbone",
@@ -30,6 +31,7 @@ _MODEL_OVERRIDES = (
     "keypoint_temperature",
     "keypoint_fourier",
     "prompt_center",
+    "keypoint_cross_view",
     "backbone_path",
 )
 

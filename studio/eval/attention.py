@@ -105,8 +105,9 @@ def attention_map(
         if keypoints is not None:
             gain = None
             if model.keypoint_gain is not None:  # where it looks depends on the prompt
-                gain = model.keypoint_gain(model.prompt_token(text))
-            kp_maps = keypoints(pixels.flatten(0, 1)[thermal : thermal + 1], gain)[2][0].detach()
+                gain = model.keypoint_gain(model.prompt_token(text)).repeat(images.shape[1], 1)
+            # all views in (cross-view keypoints read them all), the thermal view's maps out
+            kp_maps = keypoints(pixels.flatten(0, 1), gain)[2][thermal].detach()
         z = model.vision_tokens(pixels.flatten(0, 1), text).detach().requires_grad_(True)
         tokens = z.view(1, images.shape[1], T, -1) + model.view_embed
         vision = model.vision_proj(tokens.flatten(1, 2))

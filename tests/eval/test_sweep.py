@@ -356,11 +356,14 @@ def test_the_report_counts_buried_trials_that_located_the_target(tmp_path):
     assert "| dim | off | rgb | 4 | 2/4 (50%) |" in (tmp_path / "results.md").read_text()
 
 
-def test_attention_map_of_a_keypoint_encoder_lies_on_its_feature_grid(tmp_path):
+@pytest.mark.parametrize(
+    "steered", [{}, {"prompt_keypoints": True, "keypoint_cross_view": True}], ids=["plain", "cross"]
+)
+def test_attention_map_of_a_keypoint_encoder_lies_on_its_feature_grid(tmp_path, steered):
     from policy.inference import Policy
     from studio.eval.attention import attention_map
 
-    model = {"variant": "rgbt", "text_encoder": "hash", "backbone": "keypoints"}
+    model = {"variant": "rgbt", "text_encoder": "hash", "backbone": "keypoints", **steered}
     cfg = preset("tiny", model=model, steps=2)
     train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), tmp_path / "kp", device="cpu")
     policy = Policy.load(tmp_path / "kp")

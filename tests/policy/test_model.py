@@ -40,9 +40,11 @@ def test_every_variant_keeps_the_token_layout_and_shapes(variant):
     assert model.sample(ctx).shape == (2, TINY.horizon, 7)
 
 
+@pytest.mark.parametrize("cross_view", [False, True])
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
-def test_disabled_views_are_zero_images(variant):
-    model = _model(variant=variant)
+def test_disabled_views_are_zero_images(variant, cross_view):
+    kp = {"backbone": "keypoints", "keypoint_cross_view": True} if cross_view else {}
+    model = _model(variant=variant, **kp)
     images, text, state = _inputs()
     zeroed = images.clone()
     for i, on in enumerate(model.view_mask.flatten().tolist()):
@@ -222,12 +224,13 @@ def test_prompt_film_lets_the_prompt_gate_vision_tokens_from_the_first_step():
 def test_a_run_config_saved_before_keypoints_and_film_still_loads():
     data = PRESETS["cpu"].to_dict()
     new = ("vision_keypoints", "keypoint_temperature", "prompt_film", "prompt_keypoints")
-    for key in (*new, "prompt_center"):
+    for key in (*new, "prompt_center", "keypoint_cross_view"):
         del data["model"][key]
     data["model"]["backbone"] = "vit"
     cfg = RunConfig.from_dict(data)
     assert cfg.model.backbone == "vit" and cfg.model.prompt_film is False
     assert cfg.model.prompt_keypoints is False and cfg.model.prompt_center is False
+    assert cfg.model.keypoint_cross_view is False
 
 
 def test_prompt_keypoints_lets_the_prompt_steer_where_each_keypoint_looks():
@@ -244,6 +247,59 @@ def test_prompt_keypoints_lets_the_prompt_steer_where_each_keypoint_looks():
             plain.encode(images, text, state).tokens[:, :-1],
             plain.encode(images, -text, state).tokens[:, :-1],
         )
+
+
+def _brightness_keypoints(**changes):
+    """A keypoints backbone whose features are each 4x4 block's mean brightness (all channels)."""
+    torch.manual_seed(0)
+    backbone = VLAModel(dataclasses.replace(TINY, backbone="keypoints", **changes)).backbone
+    brightness = torch.nn.Conv2d(3, backbone.channels, 4, stride=4)
+    torch.nn.init.constant_(brightness.weight, 1.0 / 48)
+    torch.nn.init.zeros_(brightness.bias)
+    backbone.net = brightness
+    return backbone
+
+
+def test_cross_view_keypoints_start_with_each_view_reading_only_itself():
+    with pytest.raises(PolicyError, match="keypoint_cross_view needs backbone 'keypoints'"):
+        ModelConfig(keypoint_cross_view=True)
+    backbone = _model(backbone="keypoints", keypoint_cross_view=True).backbone
+    images = _inputs()[0][:1].float().div(255.0).flatten(0, 1)  # (3 views, 3, S, S)
+    other = images.clone()
+    other[1] = 1.0 - other[1]  # another thermal view
+    with torch.no_grad():
+        a, b = backbone.keypoints(images)[2], backbone.keypoints(other)[2]
+    assert torch.equal(a[0], b[0]) and torch.equal(a[2], b[2])  # RGB and depth maps unchanged
+    assert not torch.allclose(a[1], b[1])
+    with pytest.raises(PolicyError, match="need the 3 views of each sample"):
+        backbone.keypoints(images[:2])
+
+
+def test_cross_view_keypoints_find_an_object_seen_in_rgb_but_not_warm_in_thermal():
+    """Two identical bottles in RGB, one warm in thermal: a thermal keypoint that reads RGB minus
+    thermal at each cell lands on the other, cold one, which the thermal view alone cannot show."""
+    S, K = TINY.image_size, TINY.vision_keypoints
+    images = torch.zeros(3, 3, S, S)  # rgb, thermal, depth of one sample
+    images[0, :, 4:8, 20:24] = 1.0  # bottle 1, upper right
+    images[0, :, 24:28, 4:8] = 1.0  # bottle 2, lower left
+    images[1, :, 4:8, 20:24] = 1.0  # only bottle 1 is warm
+    cell = torch.linspace(-1.0, 1.0, S // 4)
+    for cross_view, expected in ((True, (cell[1], cell[6])), (False, (cell[5], cell[1]))):
+        backbone = _brightness_keypoints(keypoint_cross_view=cross_view)
+        c = backbone.channels
+        with torch.no_grad():
+            backbone.attend.bias.zero_()
+            backbone.log_tau.fill_(-4.0)
+            w = backbone.attend.weight
+            w.zero_()
+            if cross_view:  # thermal keypoints (rows K..2K): + RGB - 2 thermal
+                w[K : 2 * K, :c] = 1.0
+                w[K : 2 * K, c : 2 * c] = -2.0
+            else:  # one shared read-out of the view's own features: where it is brightest
+                w.fill_(1.0)
+            uv = backbone.keypoints(images)[0]
+        thermal = uv[1] if cross_view else backbone.keypoints(images[1:2])[0][0]
+        assert torch.allclose(thermal, torch.stack(expected).expand_as(thermal), atol=1e-3)
 
 
 def test_each_sample_keypoints_follow_its_own_prompt_in_a_batch():

@@ -28,7 +28,7 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     out = tmp_path / "kp"
     argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--out", str(out)]
     flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
-    flags += ["--keypoint-fourier", "3"]
+    flags += ["--keypoint-fourier", "3", "--keypoint-cross-view"]
     assert main([*argv, *flags, "--prompt-film", "--lr", "5e-4", "--device", "cpu"]) == 0
     capsys.readouterr()
     config = json.loads((out / "config.json").read_text())
@@ -36,7 +36,7 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     model = config["model"]
     assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
     assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
-    assert model["keypoint_fourier"] == 3
+    assert model["keypoint_fourier"] == 3 and model["keypoint_cross_view"] is True
     assert model["prompt_center"] is False  # not given: the tiny preset's value
 
 
