@@ -154,6 +154,7 @@ class KeypointBackbone(VisionBackbone):
         self.attend = nn.Conv2d(c * V, K * V, 1)
         if V > 1:  # block-diagonal start: view v's maps read view v, as a shared a_k would
             own = nn.Conv2d(c, K, 1)
+            assert own.bias is not None and self.attend.bias is not None
             with torch.no_grad():
                 self.attend.weight.zero_()
                 for v in range(V):
