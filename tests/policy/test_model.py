@@ -178,14 +178,19 @@ def test_spatial_softmax_returns_the_expected_cell_coordinates():
     assert torch.allclose(uv[0, 1], torch.zeros(2), atol=1e-6)  # uniform map: the centre
 
 
-def test_keypoints_follow_a_bright_spot_across_the_image():
+def _brightness_keypoints(**changes):
+    """A keypoints backbone whose features are each 4x4 block's mean brightness (all channels)."""
     torch.manual_seed(0)
-    backbone = VLAModel(dataclasses.replace(TINY, backbone="keypoints")).backbone
-    c = backbone.attend.in_channels
-    brightness = torch.nn.Conv2d(3, c, 4, stride=4)  # each channel: the mean of a 4x4 block
+    backbone = VLAModel(dataclasses.replace(TINY, backbone="keypoints", **changes)).backbone
+    brightness = torch.nn.Conv2d(3, backbone.channels, 4, stride=4)
     torch.nn.init.constant_(brightness.weight, 1.0 / 48)
     torch.nn.init.zeros_(brightness.bias)
     backbone.net = brightness
+    return backbone
+
+
+def test_keypoints_follow_a_bright_spot_across_the_image():
+    backbone = _brightness_keypoints()
     with torch.no_grad():
         backbone.attend.weight.fill_(1.0)
         backbone.attend.bias.zero_()
@@ -199,7 +204,7 @@ def test_keypoints_follow_a_bright_spot_across_the_image():
     cell = torch.linspace(-1.0, 1.0, S // 4)  # (u, v): x to the right, y down, in [-1, 1]
     assert torch.allclose(uv[0], torch.stack([cell[5], cell[1]]).expand_as(uv[0]), atol=1e-3)
     assert torch.allclose(uv[1], torch.stack([cell[1], cell[6]]).expand_as(uv[1]), atol=1e-3)
-    assert pooled.shape == (2, backbone.num_tokens, c)
+    assert pooled.shape == (2, backbone.num_tokens, backbone.channels)
 
 
 def test_prompt_film_lets_the_prompt_gate_vision_tokens_from_the_first_step():
@@ -249,17 +254,6 @@ def test_prompt_keypoints_lets_the_prompt_steer_where_each_keypoint_looks():
         )
 
 
-def _brightness_keypoints(**changes):
-    """A keypoints backbone whose features are each 4x4 block's mean brightness (all channels)."""
-    torch.manual_seed(0)
-    backbone = VLAModel(dataclasses.replace(TINY, backbone="keypoints", **changes)).backbone
-    brightness = torch.nn.Conv2d(3, backbone.channels, 4, stride=4)
-    torch.nn.init.constant_(brightness.weight, 1.0 / 48)
-    torch.nn.init.zeros_(brightness.bias)
-    backbone.net = brightness
-    return backbone
-
-
 def test_cross_view_keypoints_start_with_each_view_reading_only_itself():
     with pytest.raises(PolicyError, match="keypoint_cross_view needs backbone 'keypoints'"):
         ModelConfig(keypoint_cross_view=True)
@@ -297,8 +291,7 @@ def test_cross_view_keypoints_find_an_object_seen_in_rgb_but_not_warm_in_thermal
                 w[K : 2 * K, c : 2 * c] = -2.0
             else:  # one shared read-out of the view's own features: where it is brightest
                 w.fill_(1.0)
-            uv = backbone.keypoints(images)[0]
-        thermal = uv[1] if cross_view else backbone.keypoints(images[1:2])[0][0]
+            thermal = backbone.keypoints(images)[0][1]  # without the flag: its own view alone
         assert torch.allclose(thermal, torch.stack(expected).expand_as(thermal), atol=1e-3)
 
 
