@@ -20,13 +20,20 @@ quarter of the pixels in each 3D frame, which a software renderer's frame time f
 "teleop_gpu_pipeline" (a Chromium that keeps its GPU pipeline, run in software by SwiftShader,
 `--use-angle=swiftshader` instead of `--disable-gpu`: composited as a desktop browser with a
 GPU composites).
+Then the Replay tab's side-by-side rollouts (mirror, seed 0, A filter on, B off; a tiny policy
+trained one step on the synthetic source: the time does not depend on what it learned), run
+on the studio's replay code with the 3D view on "replay" (`replay_s`: the bench holds, as it
+does in use) and once with the view left on "live" (`replay_s_bench_running`: the bench keeps
+stepping and rendering beside the rollouts, as every replay did before the bench held).
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
+import sys
 import tempfile
 import threading
 import time
@@ -98,6 +105,13 @@ def _free_port() -> int:
 
 
 def bench_studio(*, quick: bool = False) -> dict[str, Any]:
+    # viser prints its address panel and "Server stopped" to stdout whatever `verbose` says:
+    # on stderr, the command's stdout stays the one JSON object
+    with contextlib.redirect_stdout(sys.stderr):
+        return _bench_studio(quick=quick)
+
+
+def _bench_studio(*, quick: bool) -> dict[str, Any]:
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
@@ -140,6 +154,7 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
                 finally:
                     moving.set()
                     mover.join(timeout=5)
+            replay = _replay_s(app)
         finally:
             app.state.stop.set()
             serving.join(timeout=60)
@@ -149,10 +164,39 @@ def bench_studio(*, quick: bool = False) -> dict[str, Any]:
         "teleop_3d_off": windows["teleop_3d_off"],
         "teleop_dpr05": windows["teleop_dpr05"],
         "teleop_gpu_pipeline": windows["teleop_gpu_pipeline"],
+        **replay,
         "client": "Chromium via Playwright (headless, --disable-gpu: software WebGL + compositing)",
         "client_gpu_pipeline": "the same Chromium, GPU pipeline in software (SwiftShader)",
         "targets": {"pane_fps": ">= 15 (teleop)", "rtf": ">= 1.0"},
     }
+
+
+def _replay_s(app: Any) -> dict[str, float]:
+    """Wall seconds of one side-by-side replay, with the bench held and with it running."""
+    from policy.config import preset
+    from policy.data import SyntheticEpisodes
+    from policy.train import train
+    from studio.sim.scene import WorldConfig
+
+    cfg = preset("tiny", steps=1, log_every=1, checkpoint_every=1)
+    train(
+        cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), app.data.runs / "bench", device="cpu"
+    )
+    runs, filters = {"A": "bench", "B": "bench"}, {"A": True, "B": False}
+    world = WorldConfig("mirror", seed=0)
+
+    def once(view: str) -> float:
+        app._set_view(view)
+        time.sleep(0.5)  # the physics thread sees the view within a poll
+        t0 = time.perf_counter()
+        app.replay._run(world, runs, filters)
+        return round(time.perf_counter() - t0, 2)
+
+    once("replay")  # warm-up: torch's first forward passes, the rigs' GL contexts
+    running = once("live")
+    held = once("replay")
+    app._set_view("live")
+    return {"replay_s": held, "replay_s_bench_running": running}
 
 
 def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]) -> Any:

@@ -1,10 +1,14 @@
 """The physics thread: owns the `World` and its `TeleopSession`, steps 1 kHz paced to the wall.
 
 Between steps it applies what the page requested (a new world, a master target, joints, the
-gripper, Record / Stop / Discard). An episode begins and ends on a 100 ms policy tick, so it
-holds whole periods of every stream (n 1 kHz commands = 2 n 500 Hz master readings). It holds
-`state.lock` while stepping, so the sensor thread's snapshots (taken under the same lock)
-always fall between two steps. It never renders, encodes or writes files.
+gripper, Record / Stop / Discard). While the 3D view shows an episode or a replay
+(`StudioState.bench_hidden`) the bench holds: it applies requests but does not step, so the
+replay's rollouts and the review get the CPU (one core, and the GIL, are otherwise spent on a
+robot nobody sees); a recording in progress, or one asked for, keeps it running. An episode
+begins and ends on a 100 ms policy tick, so it holds whole periods of every stream (n 1 kHz
+commands = 2 n 500 Hz master readings). It holds `state.lock` while stepping, so the sensor
+thread's snapshots (taken under the same lock) always fall between two steps. It never renders,
+encodes or writes files.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from studio.teleop.session import TeleopSession
 log = logging.getLogger(__name__)
 STEPS_PER_SLICE = 5  # physics steps per lock hold [ms of simulated time]
 MAX_LAG_S = 0.25  # behind the wall clock by more than this: drop the lag, do not sprint
+HOLD_POLL_S = 0.02  # while held: how often requests are looked at [s]
 
 
 class PhysicsThread(threading.Thread):
@@ -42,6 +47,7 @@ class PhysicsThread(threading.Thread):
         self._record_pending: str | None = None
         self._operator = "browser"
         self._rates = (time.perf_counter(), 0, 0)
+        self.held = threading.Event()  # set while the bench holds (read by the sensor thread)
 
     # ---- requests ----------------------------------------------------------------------------
     def _apply(self, req: Requests) -> None:
@@ -114,10 +120,21 @@ class PhysicsThread(threading.Thread):
                 self._record()
                 if self.recording.sink is None and self.session.sink is not None:
                     self.session.sink = None  # ended elsewhere (disconnect, scenario change)
-                for _ in range(STEPS_PER_SLICE):
-                    self.session.step()
-                    if self.session.sink is not None and self.session.step_index % 10 == 0:
-                        self._record()
+                hold = self._should_hold()
+                if not hold:
+                    if self.held.is_set():  # resumed: pace from now, do not sprint to catch up
+                        self.held.clear()
+                        t_wall0, i0 = time.perf_counter(), self.session.step_index
+                    for _ in range(STEPS_PER_SLICE):
+                        self.session.step()
+                        if self.session.sink is not None and self.session.step_index % 10 == 0:
+                            self._record()
+            if hold:
+                if not self.held.is_set():
+                    self.held.set()
+                    self._publish(force=True)  # the page shows the bench held at once
+                time.sleep(HOLD_POLL_S)
+                continue
             sim = (self.session.step_index - i0) * 1e-3
             ahead = sim - (time.perf_counter() - t_wall0)
             if ahead > 0:
@@ -127,14 +144,23 @@ class PhysicsThread(threading.Thread):
             self._publish()
         self.recording.end(keep=True, wait=True)
 
-    def _publish(self) -> None:
+    def _should_hold(self) -> bool:
+        """(lock held) hold the bench: hidden, and no episode recording or asked for."""
+        return (
+            self.state.bench_hidden.is_set()
+            and self.recording.sink is None
+            and self._record_pending is None
+        )
+
+    def _publish(self, *, force: bool = False) -> None:
         t, masters, commands = self._rates
         now = time.perf_counter()
-        if now - t < 0.5:
+        if now - t < 0.5 and not force:
             return
         c = self.session.counts
-        master_hz = (c["master"] - masters) / (now - t)
-        slave_hz = (c["command"] - commands) / (now - t)
+        held = self.held.is_set()
+        master_hz = 0.0 if held else (c["master"] - masters) / max(now - t, 1e-9)
+        slave_hz = 0.0 if held else (c["command"] - commands) / max(now - t, 1e-9)
         self._rates = (now, c["master"], c["command"])
         if master_hz < 0 or slave_hz < 0:  # a new session restarted the counts
             return
@@ -163,6 +189,7 @@ class PhysicsThread(threading.Thread):
             lighting=w.config.lighting,
             gripper_closed=self.session.master.gripper_closed,
             generation=self.generation,
+            held=held,
         )
 
     def T_world_master_base(self) -> np.ndarray:

@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 # "off" hides the 3D view: a browser without a GPU then spends its frames on the panes.
 VIEWS = ("live", "episode", "replay", "off")
+HIDES_BENCH = ("episode", "replay")
 
 
 class StudioServer:
@@ -132,6 +133,12 @@ class StudioServer:
         set_value(self.view, mode)  # server-side: fires _apply_view
 
     def _apply_view(self, mode: str) -> None:
+        # an episode or a replay in the 3D view: the bench holds (physics.py), so the review and
+        # the replay's rollouts are not slowed by a robot nobody sees; "off" keeps the panes live
+        if mode in HIDES_BENCH:
+            self.state.bench_hidden.set()
+        else:
+            self.state.bench_hidden.clear()
         self.live.visible = mode == "live"
         self.teleop.gizmo.visible = mode == "live"
         self.dataset.set_visible(mode == "episode")
@@ -150,6 +157,8 @@ class StudioServer:
             if s.recording == "recording"
             else s.recording
         )
+        if s.held:
+            rec += f" · bench held while the 3D view shows the {self.view.value} (pick live)"
         return (
             f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}*  \n"
             f"sim t {s.sim_time_s:7.2f} s · RTF {s.rtf:4.2f} · master {s.master_hz:4.0f} Hz · "

@@ -56,6 +56,7 @@ class Status:
     lighting: str = "normal"
     gripper_closed: bool = False
     generation: int = 0
+    held: bool = False  # the bench holds its clock while the 3D view shows something else
 
 
 @dataclass
@@ -66,6 +67,9 @@ class StudioState:
     notices: queue.Queue[Notice] = field(default_factory=queue.Queue)
     stop: threading.Event = field(default_factory=threading.Event)
     dataset_changed: threading.Event = field(default_factory=threading.Event)
+    # set while the 3D view shows something other than the bench (an episode, a replay): the
+    # physics and sensor threads then hold (`PhysicsThread.held`) unless an episode is recording
+    bench_hidden: threading.Event = field(default_factory=threading.Event)
     # what the physics thread publishes for the sensor thread (under lock)
     master_target_version: int = 0
 

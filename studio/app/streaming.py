@@ -3,7 +3,9 @@
 At the camera rate (30 Hz, wall clock) it copies the state between two physics steps
 (`state.lock`), renders RGB / thermal / depth with its own `SensorRig` (its GL context is bound
 to this thread), hands the frames to an open recording, and updates the live 3D scene and the
-panes (viser JPEG-encodes on this thread, never on the physics thread).
+panes (viser JPEG-encodes on this thread, never on the physics thread). While the bench holds
+(`PhysicsThread.held`: the 3D view shows an episode or a replay) it renders nothing new: the
+state it would render has not changed since its last frame.
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ class SensorThread(threading.Thread):
 
     def run(self) -> None:
         rig: SensorRig | None = None
-        generation, target_version, k = -1, -1, 0
+        generation, target_version, k, shown = -1, -1, 0, -1
         t_fps, n_fps, fps = time.perf_counter(), 0, 0.0
         while not self.state.stop.is_set():
             t0 = time.perf_counter()
@@ -83,6 +85,9 @@ class SensorThread(threading.Thread):
                     c.rebuild(world, cameras)
                 generation, target_version = gen, -1
             assert rig is not None
+            if ph.held.is_set() and shown == generation:
+                time.sleep(self.period_s)
+                continue
             T_target = None
             with self.state.lock:
                 if ph.generation != generation:
@@ -108,6 +113,7 @@ class SensorThread(threading.Thread):
                 except Exception:  # a page element that fails must not stop the cameras
                     log.exception("live view update failed")
             self.frames_rendered += 1
+            shown = generation
             time.sleep(max(0.0, self.period_s - (time.perf_counter() - t0)))
         if rig is not None:
             rig.close()

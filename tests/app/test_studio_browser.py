@@ -204,6 +204,7 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     text = page.inner_text("body")  # type: ignore[attr-defined]
     assert "filter on" in text and "filter off" in text and "interventions" in text
     assert "A intervention [rad]" in text  # the timeline under the scrubber
+    assert "bench held while the 3D view shows the replay" in text  # the replay gets the CPU
     for side in "AB":  # each side's RGB | thermal pane, on the pane stream
         (f,) = pane_frames(page, (f"replay_{side}",))
         wait_pane_picture(f, (448, 224))
