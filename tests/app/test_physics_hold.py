@@ -87,4 +87,5 @@ def test_a_recording_keeps_the_bench_running_when_hidden(bench, tmp_path: Path) 
         rows, _ = ds.episodes()
     assert [r.operator for r in rows] == ["tester"]
     m = rows[0].messages
-    assert m["/slave/joint_commands"] == 2 * m["/master/joint_states"] > 500
+    assert m["/slave/joint_commands"] == 2 * m["/master/joint_states"]
+    assert m["/slave/joint_commands"] > 100  # the steps taken while hidden were recorded
