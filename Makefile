@@ -30,8 +30,9 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy studio recorder policy
 
+# Two workers, a file at a time, the two long files first (tests/conftest.py).
 pytest: setup
-	$(BIN)/pytest
+	$(BIN)/pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 test: lint typecheck pytest
 
