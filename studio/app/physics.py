@@ -125,6 +125,8 @@ class PhysicsThread(threading.Thread):
                     if self.held.is_set():  # resumed: pace from now, do not sprint to catch up
                         self.held.clear()
                         t_wall0, i0 = time.perf_counter(), self.session.step_index
+                        c = self.session.counts  # and rates over the time it ran, not held
+                        self._rates = (t_wall0, c["master"], c["command"])
                     for _ in range(STEPS_PER_SLICE):
                         self.session.step()
                         if self.session.sink is not None and self.session.step_index % 10 == 0:
