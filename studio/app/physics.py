@@ -160,9 +160,9 @@ class PhysicsThread(threading.Thread):
         if now - t < 0.5 and not force:
             return
         c = self.session.counts
-        held = self.held.is_set()
-        master_hz = 0.0 if held else (c["master"] - masters) / max(now - t, 1e-9)
-        slave_hz = 0.0 if held else (c["command"] - commands) / max(now - t, 1e-9)
+        held = self.held.is_set()  # forced only as the hold begins: no rate to divide then
+        master_hz = 0.0 if held else (c["master"] - masters) / (now - t)
+        slave_hz = 0.0 if held else (c["command"] - commands) / (now - t)
         self._rates = (now, c["master"], c["command"])
         if master_hz < 0 or slave_hz < 0:  # a new session restarted the counts
             return
