@@ -2,7 +2,8 @@
 
 Starts the studio in this process (a temporary data directory, a free port, hot_cold), opens
 the page in Debian's Chromium through Playwright (headless, `--disable-gpu`: software WebGL and
-compositing, the issue's client), and measures over windows, one with the bench still ("idle")
+compositing, the issue's client; a 1400 x 1800 window, so that the three live panes are in
+view, as a pane streams only then), and measures over windows, one with the bench still ("idle")
 and one while the master's target moves along a 4 cm circle at 0.5 Hz as a gizmo drag would
 move it ("teleop", the issue's condition; its figures are the top-level ones):
 - pane_fps: new pictures per second each live pane's <img> loaded in the browser (the slowest;
@@ -45,6 +46,8 @@ from studio.errors import StudioError
 
 CHROMIUM = "/usr/bin/chromium"
 LIVE_PANES = ("rgb", "thermal", "depth")  # the Teleop tab's panes on the pane stream
+# Tall enough for the three live panes to be in view at once: a pane streams only while in view.
+VIEWPORT = {"width": 1400, "height": 1800}
 ARGS = [
     "--headless",
     "--no-sandbox",
@@ -202,7 +205,7 @@ def _replay_s(app: Any) -> dict[str, float]:
 def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]) -> Any:
     """A fresh Chromium with `args` on the studio's page, meshes uploaded and streaming."""
     ctx = pw.chromium.launch_persistent_context(
-        profile, executable_path=CHROMIUM, headless=True, args=args
+        profile, executable_path=CHROMIUM, headless=True, args=args, viewport=VIEWPORT
     )
     page = ctx.new_page()
     page.set_default_timeout(120_000)

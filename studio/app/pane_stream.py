@@ -23,6 +23,12 @@ Protocol (GET only; nothing is read from the browser but the path):
   heartbeat, which also finds clients that left). Each record is the newest picture when it is
   written, so a slow client gets fewer, never stale, pictures: no request per picture, no
   queue.
+A pane document holds its stream open only while its picture is in view (an
+IntersectionObserver): one in a hidden tab or folder, or scrolled away, closes it and opens it
+again when shown, getting the newest picture at once. Besides sparing the encoding of unseen
+panes, this keeps the page within the browser's 6 connections per host and port: the studio
+has 8 panes (3 Teleop, 2 Replay, 3 Dataset), and with all streaming, the Dataset tab's panes
+past the sixth connection waited forever (a failed test run of 8e3940c).
 `publish` encodes a pane only while a stream of it is open; it keeps the newest picture of one
 nobody watches, encoded when a stream opens (a pane shown after the picture was published).
 The Teleop tab's live panes, the Dataset tab's review panes and the Replay tab's rollout panes
@@ -74,10 +80,16 @@ async function draw() {{  // one decode at a time; a picture that waited is repl
   }}
   busy = false;
 }}
-(async () => {{
-  for (;;) {{
+// Stream only while the pane is in view: a pane in a hidden tab or folder (display: none), or
+// scrolled away, closes its stream. A browser opens at most 6 connections to one host and port,
+// and each open stream holds one: with the panes of every tab streaming at once (3 Teleop, 2
+// Replay, 3 Dataset), those past the sixth would wait for a free connection forever.
+let ctrl = null;
+async function stream(c) {{
+  while (ctrl === c) {{
     try {{
-      const reader = (await fetch("/pane/{key}.stream", {{cache: "no-store"}})).body.getReader();
+      const got = await fetch("/pane/{key}.stream", {{cache: "no-store", signal: c.signal}});
+      const reader = got.body.getReader();
       let buf = new Uint8Array(0);
       for (;;) {{
         const {{value, done}} = await reader.read();
@@ -95,9 +107,14 @@ async function draw() {{  // one decode at a time; a picture that waited is repl
         if (pending && !busy) draw();
       }}
     }} catch (e) {{}}
-    await sleep(1000);  // the studio restarting or gone: connect again
+    if (ctrl === c) await sleep(1000);  // the studio restarting or gone: connect again
   }}
-}})();
+}}
+new IntersectionObserver((entries) => {{
+  const inView = entries[entries.length - 1].isIntersecting;
+  if (inView && !ctrl) {{ ctrl = new AbortController(); stream(ctrl); }}
+  if (!inView && ctrl) {{ ctrl.abort(); ctrl = null; }}
+}}).observe(img);
 </script></body></html>"""
 
 # Runs in the iframe's srcdoc (same origin as the viser page): forward to the pane server under

@@ -92,7 +92,9 @@ def wait_pane_picture(
     panes below the fold got no `requestAnimationFrame` callback in 3 s while their pictures kept
     loading), so a predicate false at its first evaluation was never evaluated again there. That
     was the CI failure of a41f035 on a loaded machine, where the first picture came late.
+    A pane streams only while in view (`pane_stream.PANE_DOC`), so it is scrolled into view first.
     """
+    frame.frame_element().scroll_into_view_if_needed()  # type: ignore[attr-defined]
     deadline = time.monotonic() + timeout_s
     while True:
         state = frame.evaluate(PANE_STATE)  # type: ignore[attr-defined]
@@ -227,8 +229,11 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
         rows, _ = ds.episodes()
     target = [r for r in rows if r.operator == "operator"][0].episode_id
     pick(page, "Episode", target)
-    (rgb,) = pane_frames(page, ("review_rgb",))  # the review panes show the episode's frames
-    wait_pane_picture(rgb)
+    # The review panes show the episode's frames: all three, though the Teleop and Replay tabs'
+    # panes were opened before (a hidden pane holds none of the browser's 6 connections per host).
+    for key in ("review_rgb", "review_thermal", "review_depth"):
+        (f,) = pane_frames(page, (key,))
+        wait_pane_picture(f)
     time.sleep(1.0)
     text_input(page, "Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
