@@ -12,12 +12,18 @@ export PYOPENGL_PLATFORM ?= egl
 setup: $(STAMP)
 
 # Re-run only when the project's dependencies change; torch's CPU build goes in first so that
-# the open `torch>=2.4` range in pyproject never pulls a multi-GB CUDA build.
-$(STAMP): pyproject.toml scripts/setup_system.sh
+# the open `torch>=2.4` range in pyproject never pulls a multi-GB CUDA build. The system
+# packages (apt) install beside the Python ones. pip compiles no bytecode (it does so file by
+# file, for every file of every wheel); importing the project's modules once afterwards writes
+# it for what they use, which the tests' processes then read even where PYTHONDONTWRITEBYTECODE
+# is set (measured: 65 + 13 s instead of 126 s; without the import, pytest took 47 s longer).
+$(STAMP): pyproject.toml scripts/setup_system.sh scripts/write_bytecode.py
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	@$(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/pip install -q $(TORCH)
-	$(BIN)/pip install -q -e ".[test]"
-	@bash scripts/setup_system.sh
+	@bash scripts/setup_system.sh & sys=$$!; fail=0; \
+	{ $(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/pip install -q --no-compile $(TORCH); } \
+	  && $(BIN)/pip install -q --no-compile -e ".[test]" \
+	  && env -u PYTHONDONTWRITEBYTECODE $(BIN)/python scripts/write_bytecode.py || fail=1; \
+	wait $$sys || fail=1; exit $$fail
 	@touch $(STAMP)
 
 studio: setup
