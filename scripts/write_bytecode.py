@@ -12,19 +12,23 @@ import pkgutil
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-import hypothesis  # noqa: E402, F401  (the test tools, imported by every test process)
+import _pytest  # noqa: E402  (the test tools, imported by every test process)
+import anyio  # noqa: E402
+import execnet  # noqa: E402
+import hypothesis  # noqa: E402, F401
 import playwright.sync_api  # noqa: E402, F401
 import pytest  # noqa: E402, F401
-import xdist  # noqa: E402, F401
+import xdist  # noqa: E402
 
 import policy  # noqa: E402
 import policy.backbones  # noqa: E402
 import recorder  # noqa: E402
 import studio  # noqa: E402
 
-for package in (studio, recorder, policy):
+for package in (studio, recorder, policy, _pytest, anyio, execnet, xdist):
     for module in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
-        importlib.import_module(module.name)
+        if not module.name.startswith(("anyio._backends._trio", "execnet.script")):
+            importlib.import_module(module.name)  # (trio is not installed; scripts run)
 
 # What the project imports inside functions (deferred for start-up time): the text encoder pulls
 # in sentence-transformers and transformers, the largest of all to compile.
