@@ -80,10 +80,7 @@ async function draw() {{  // one decode at a time; a picture that waited is repl
   }}
   busy = false;
 }}
-// Stream only while the pane is in view: a pane in a hidden tab or folder (display: none), or
-// scrolled away, closes its stream. A browser opens at most 6 connections to one host and port,
-// and each open stream holds one: with the panes of every tab streaming at once (3 Teleop, 2
-// Replay, 3 Dataset), those past the sixth would wait for a free connection forever.
+// Stream only while the pane is in view (the module doc says why: 6 connections per host).
 let ctrl = null;
 async function stream(c) {{
   while (ctrl === c) {{
