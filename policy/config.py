@@ -184,6 +184,9 @@ class TrainConfig:
     # `early_frac` of every batch is drawn from them (0: uniform over all samples).
     early_frac: float = 0.0
     early_steps: int = 10
+    # The smallest area fraction the RGB view's random resized crop keeps (policy/augment.py);
+    # 1.0: no crop (the photometric perturbations stay).
+    rgb_crop: float = 0.7
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")
@@ -193,6 +196,8 @@ class TrainConfig:
                 f"need 0 <= early_frac <= 1 and early_steps >= 1, got "
                 f"{self.early_frac!r}, {self.early_steps!r}"
             )
+        if not 0.0 < self.rgb_crop <= 1.0:
+            raise PolicyError(f"rgb_crop must be in (0, 1], got {self.rgb_crop!r}")
         if not 0.0 <= self.warmup_frac < 1.0:
             raise PolicyError(f"warmup_frac must be in [0, 1), got {self.warmup_frac!r}")
         if not all(0.0 <= b < 1.0 for b in self.betas) or len(self.betas) != 2:

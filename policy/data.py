@@ -17,7 +17,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from policy.augment import augment_rgb, resize_view
+from policy.augment import RGBAugment, augment_rgb, resize_view
 from policy.backbones import PromptCache
 from policy.config import ACTION_DIM, DEPTH, OBS_IMAGE_SIZE, RGB, STATE_DIM, THERMAL, VIEW_KEYS
 
@@ -109,15 +109,19 @@ class Batch(NamedTuple):
 
 
 def stack_views(
-    views: Sequence[dict[str, np.ndarray]], size: int, rng: np.random.Generator | None
+    views: Sequence[dict[str, np.ndarray]],
+    size: int,
+    rng: np.random.Generator | None,
+    aug: RGBAugment = RGBAugment(),
 ) -> torch.Tensor:
-    """`(B, 3, 3, size, size)` uint8 from per-sample view dicts; RGB augmented when `rng` is set."""
+    """`(B, 3, 3, size, size)` uint8 from per-sample view dicts; RGB augmented (`aug`) when
+    `rng` is set."""
     out = np.empty((len(views), len(VIEW_KEYS), size, size, 3), dtype=np.uint8)
     for b, sample_views in enumerate(views):
         for v, key in enumerate(VIEW_KEYS):
             image = sample_views[key]
             if rng is not None and key == RGB:
-                out[b, v] = augment_rgb(image, size, rng)
+                out[b, v] = augment_rgb(image, size, rng, aug)
             else:
                 out[b, v] = resize_view(image, size)
     return torch.from_numpy(out).permute(0, 1, 4, 2, 3).contiguous()
@@ -131,10 +135,11 @@ def collate(
     state_norm: Normalizer,
     action_norm: Normalizer,
     rng: np.random.Generator | None = None,
+    aug: RGBAugment = RGBAugment(),
 ) -> Batch:
-    """Stack samples into a `Batch`; with `rng`, the RGB views are augmented (training)."""
+    """Stack samples into a `Batch`; with `rng`, the RGB views are augmented by `aug` (training)."""
     return Batch(
-        images=stack_views([s.views for s in samples], image_size, rng),
+        images=stack_views([s.views for s in samples], image_size, rng, aug),
         text=prompts.get(s.prompt for s in samples),
         state=state_norm.normalize(torch.from_numpy(np.stack([s.state for s in samples]))),
         actions=action_norm.normalize(torch.from_numpy(np.stack([s.actions for s in samples]))),

@@ -31,6 +31,7 @@ import torch
 
 from policy.backbones import PromptCache
 from policy.config import PolicyError, RunConfig, TrainConfig
+from policy.augment import RGBAugment
 from policy.data import EpisodeSource, Normalizer, collate
 from policy.inference import checkpoint_paths, load_checkpoint, load_model_state, model_state
 from policy.inference import save_checkpoint as _save
@@ -222,6 +223,7 @@ def train(
     )
     per_step = cfg.batch_size * cfg.grad_accum * world
     early = _early_samples(source, cfg)
+    aug = RGBAugment(crop_scale=(cfg.rgb_crop, 1.0))
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
     step = saved_step = start
     with _sigterm_sets(stop):
@@ -241,6 +243,7 @@ def train(
                     state_norm=state_norm,
                     action_norm=action_norm,
                     rng=rng,
+                    aug=aug,
                 ).to(dev)
                 gen = torch.Generator(device=dev).manual_seed(int(rng.integers(2**62)))
                 sync = micro == cfg.grad_accum - 1 or world == 1

@@ -54,6 +54,14 @@ def register(sub: Any) -> None:
         help="fraction of each batch from the first --early-steps samples of episodes",
     )
     p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
+    p.add_argument(
+        "--rgb-crop",
+        type=float,
+        default=None,
+        metavar="F",
+        help="smallest area fraction the RGB random resized crop keeps, in (0, 1]; 1: no crop "
+        "(preset default 0.7)",
+    )
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
     for flag, what in _MODEL_SWITCHES:
         switch = argparse.BooleanOptionalAction
@@ -91,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         ("lr", args.lr),
         ("early_frac", args.early_frac),
         ("early_steps", args.early_steps),
+        ("rgb_crop", args.rgb_crop),
     )
     overrides = {k: v for k, v in given if v is not None}
     config = preset(args.preset, model=model, **overrides)

@@ -29,10 +29,11 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--out", str(out)]
     flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
     flags += ["--keypoint-fourier", "3", "--keypoint-cross-view"]
-    assert main([*argv, *flags, "--prompt-film", "--lr", "5e-4", "--device", "cpu"]) == 0
+    train_flags = ["--prompt-film", "--lr", "5e-4", "--rgb-crop", "1.0", "--device", "cpu"]
+    assert main([*argv, *flags, *train_flags]) == 0
     capsys.readouterr()
     config = json.loads((out / "config.json").read_text())
-    assert config["train"]["lr"] == 5e-4
+    assert config["train"]["lr"] == 5e-4 and config["train"]["rgb_crop"] == 1.0
     model = config["model"]
     assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
     assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
@@ -46,6 +47,8 @@ def test_train_command_rejects_bad_input_with_exit_2(tmp_path, capsys):
     assert "steps must be > 0, got 0" in capsys.readouterr().err
     assert main([*base, "--lr", "-1", "--preset", "tiny"]) == 2
     assert "lr must be > 0, got -1.0" in capsys.readouterr().err
+    assert main([*base, "--rgb-crop", "1.5", "--preset", "tiny"]) == 2
+    assert "rgb_crop must be in (0, 1], got 1.5" in capsys.readouterr().err
     assert main(["train", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r")]) == 2
     assert "neither a directory nor 'synthetic[:EPISODES]'" in capsys.readouterr().err
     assert main([*base, "--device", "tpu", "--preset", "tiny"]) == 2
