@@ -38,6 +38,9 @@ class RGBAugment:
             raise PolicyError(f"RGBAugment.channel_gain must be in [0, 1), got {self.channel_gain}")
 
 
+DEFAULT_RGB_AUGMENT = RGBAugment()
+
+
 def resize_view(image: np.ndarray, size: int) -> np.ndarray:
     """Deterministic resize `(H, W, 3) -> (size, size, 3)` uint8 (area filter when shrinking)."""
     if image.shape[:2] == (size, size):
@@ -47,7 +50,7 @@ def resize_view(image: np.ndarray, size: int) -> np.ndarray:
 
 
 def augment_rgb(
-    image: np.ndarray, size: int, rng: np.random.Generator, aug: RGBAugment = RGBAugment()
+    image: np.ndarray, size: int, rng: np.random.Generator, aug: RGBAugment = DEFAULT_RGB_AUGMENT
 ) -> np.ndarray:
     """A random photometric and crop perturbation of an RGB view, resized to `size`."""
     H, W = image.shape[:2]

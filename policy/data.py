@@ -17,7 +17,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from policy.augment import RGBAugment, augment_rgb, resize_view
+from policy.augment import DEFAULT_RGB_AUGMENT, RGBAugment, augment_rgb, resize_view
 from policy.backbones import PromptCache
 from policy.config import ACTION_DIM, DEPTH, OBS_IMAGE_SIZE, RGB, STATE_DIM, THERMAL, VIEW_KEYS
 
@@ -112,7 +112,7 @@ def stack_views(
     views: Sequence[dict[str, np.ndarray]],
     size: int,
     rng: np.random.Generator | None,
-    aug: RGBAugment = RGBAugment(),
+    aug: RGBAugment = DEFAULT_RGB_AUGMENT,
 ) -> torch.Tensor:
     """`(B, 3, 3, size, size)` uint8 from per-sample view dicts; RGB augmented (`aug`) when
     `rng` is set."""
@@ -135,7 +135,7 @@ def collate(
     state_norm: Normalizer,
     action_norm: Normalizer,
     rng: np.random.Generator | None = None,
-    aug: RGBAugment = RGBAugment(),
+    aug: RGBAugment = DEFAULT_RGB_AUGMENT,
 ) -> Batch:
     """Stack samples into a `Batch`; with `rng`, the RGB views are augmented by `aug` (training)."""
     return Batch(

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from policy.augment import RGBAugment
 from policy.backbones import PromptCache
 from policy.config import PolicyError, RunConfig, TrainConfig
-from policy.augment import RGBAugment
 from policy.data import EpisodeSource, Normalizer, collate
 from policy.inference import checkpoint_paths, load_checkpoint, load_model_state, model_state
 from policy.inference import save_checkpoint as _save
