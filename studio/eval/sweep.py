@@ -85,7 +85,8 @@ def discover_runs(runs_dir: str | Path) -> list[RunRef]:
 
 def describe_run(ref: RunRef) -> str:
     """`variant: path (checkpoint, preset P[ with k=v, ...], S steps)` for a report's
-    provenance line: the nearest preset by model fields, and the fields the run changed."""
+    provenance line: the nearest preset by model fields, and the model and training fields the
+    run changed from it (not its steps, shown apart, its seed or its logging cadence)."""
     if ref.variant == ORACLE:
         return "oracle: the scripted expert (a ceiling, not a learned result)"
     import dataclasses
@@ -95,18 +96,24 @@ def describe_run(ref: RunRef) -> str:
     try:
         config = json.loads((Path(ref.path) / "config.json").read_text())
         # through the config class, so a field saved before it existed reads as its default
-        model = dataclasses.asdict(RunConfig.from_dict(config).model)
+        run = RunConfig.from_dict(config)
     except (OSError, ValueError, PolicyError):
         return f"{ref.variant}: {ref.path} ({ref.checkpoint})"
+    model, train = dataclasses.asdict(run.model), dataclasses.asdict(run.train)
     ignore = {"variant", "text_encoder", "backbone_path"}
-    diffs = {}
-    for preset_name, preset in PRESETS.items():
-        fields = dataclasses.asdict(preset.model)
-        diffs[preset_name] = {
-            k: v for k, v in model.items() if k not in ignore and fields.get(k) != v
-        }
+    ignore_train = {"steps", "seed", "log_every", "checkpoint_every", "keep_checkpoints"}
+
+    def changed_from(fields: dict[str, Any], mine: dict[str, Any], skip: set[str]) -> dict:
+        return {k: v for k, v in mine.items() if k not in skip and fields.get(k) != v}
+
+    diffs = {
+        name: changed_from(dataclasses.asdict(p.model), model, ignore)
+        for name, p in PRESETS.items()
+    }
     nearest = min(diffs, key=lambda n: len(diffs[n]))
-    changed = diffs[nearest]
+    changed = diffs[nearest] | changed_from(
+        dataclasses.asdict(PRESETS[nearest].train), train, ignore_train
+    )
     if not changed:
         name = f"preset {nearest}"
     elif len(changed) <= 3:

@@ -60,6 +60,12 @@ def test_the_report_names_each_run_by_its_preset_and_what_it_changed(runs, tmp_p
     assert "preset tiny with keypoint_fourier=6, 2 steps" in describe_run(
         RunRef(str(changed), "rgbt", None, "step_0000002.pt")
     )
+    config["train"] |= {"rgb_crop": 1.0, "seed": 3}  # a training field is named, the seed not
+    (changed / "config.json").write_text(json.dumps(config))
+    assert "preset tiny with keypoint_fourier=6, rgb_crop=1.0, 2 steps" in describe_run(
+        RunRef(str(changed), "rgbt", None, "step_0000002.pt")
+    )
+    del config["train"]["rgb_crop"]
     # a run saved before a field existed still loads: the field reads as its default
     old = tmp_path / "old"
     old.mkdir()
