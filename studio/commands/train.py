@@ -60,7 +60,7 @@ def register(sub: Any) -> None:
         default=None,
         metavar="F",
         help="smallest area fraction the RGB random resized crop keeps, in (0, 1]; 1: no crop "
-        "(preset default 0.7)",
+        "(preset default: cpu 1, paper 0.7)",
     )
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
     for flag, what in _MODEL_SWITCHES:
