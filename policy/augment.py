@@ -1,7 +1,8 @@
 """Asymmetric augmentation (the paper's "Multimodal Input Processing").
 
-Only the RGB view is perturbed, strongly: random resized crop, brightness (down to night-like
-levels), contrast, per-channel colour gain, saturation and Gaussian noise. Thermal and depth get
+Only the RGB view is perturbed, strongly: a random resized crop (none when the run's
+`TrainConfig.rgb_crop` is 1, as in the cpu preset), brightness (down to night-like levels),
+contrast, per-channel colour gain, saturation and Gaussian noise. Thermal and depth get
 the same deterministic resize as at inference, so the policy learns to lean on them when the
 visible image is unreliable. All images here are `(H, W, 3)` uint8.
 """
@@ -13,14 +14,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from policy.config import PolicyError
+from policy.config import DEFAULT_RGB_CROP, PolicyError
 
 
 @dataclass(frozen=True)
 class RGBAugment:
     """Ranges of the RGB-only perturbations (factors are multiplicative)."""
 
-    crop_scale: tuple[float, float] = (0.7, 1.0)  # area fraction kept by the random crop
+    crop_scale: tuple[float, float] = (DEFAULT_RGB_CROP, 1.0)  # area fraction the crop keeps
     brightness: tuple[float, float] = (0.25, 1.3)
     contrast: tuple[float, float] = (0.6, 1.4)
     saturation: tuple[float, float] = (0.5, 1.5)
@@ -52,7 +53,8 @@ def resize_view(image: np.ndarray, size: int) -> np.ndarray:
 def augment_rgb(
     image: np.ndarray, size: int, rng: np.random.Generator, aug: RGBAugment = DEFAULT_RGB_AUGMENT
 ) -> np.ndarray:
-    """A random photometric and crop perturbation of an RGB view, resized to `size`."""
+    """A random photometric perturbation of an RGB view, resized to `size`, after a random
+    resized crop (none when `aug.crop_scale` is (1, 1))."""
     H, W = image.shape[:2]
     scale = rng.uniform(*aug.crop_scale)
     ch, cw = max(1, int(round(H * np.sqrt(scale)))), max(1, int(round(W * np.sqrt(scale))))

@@ -161,6 +161,11 @@ class ModelConfig:
             )
 
 
+# The smallest area fraction the RGB view's random resized crop keeps, unless a preset says
+# otherwise (TrainConfig.rgb_crop; policy/augment.py).
+DEFAULT_RGB_CROP = 0.7
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Optimiser and schedule; defaults are the paper's (AdamW, 3e-5 cosine, 5% warm-up)."""
@@ -186,7 +191,7 @@ class TrainConfig:
     early_steps: int = 10
     # The smallest area fraction the RGB view's random resized crop keeps (policy/augment.py);
     # 1.0: no crop (the photometric perturbations stay).
-    rgb_crop: float = 0.7
+    rgb_crop: float = DEFAULT_RGB_CROP
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")

@@ -113,6 +113,16 @@ def _comparable(cfg: RunConfig) -> dict[str, Any]:
     return data
 
 
+def _differences(saved: dict[str, Any], given: dict[str, Any]) -> list[str]:
+    """`section.field: run X, given Y` for each field of two `_comparable` dicts that differs."""
+    return [
+        f"{section}.{k}: run {saved[section].get(k)!r}, given {v!r}"
+        for section in ("model", "train")
+        for k, v in given[section].items()
+        if saved[section].get(k) != v
+    ]
+
+
 def train(
     config: RunConfig,
     source: EpisodeSource,
@@ -138,13 +148,15 @@ def train(
     rank, world, dev = _distributed(resolve_device(device))
     stop = stop or threading.Event()
     resume = load_checkpoint(run_dir) if checkpoint_paths(run_dir) else None
-    if resume is not None and _comparable(RunConfig.from_dict(resume["config"])) != _comparable(
-        config
-    ):
-        raise PolicyError(
-            f"{str(run_dir)!r} holds a run with another config; resume it with the same "
-            "variant / preset / steps, or pass a new --out"
+    if resume is not None:
+        differ = _differences(
+            _comparable(RunConfig.from_dict(resume["config"])), _comparable(config)
         )
+        if differ:
+            raise PolicyError(
+                f"{str(run_dir)!r} holds a run with another config ({'; '.join(differ)}); "
+                "resume it with the run's settings, or pass a new --out"
+            )
 
     torch.manual_seed(cfg.seed)
     model = VLAModel(mcfg)

@@ -197,16 +197,20 @@ def _per_run_section(cells: list[Cell], runs: list[tuple[str, Cell]]) -> list[st
         "## Run by run",
         "",
         "Cells above pool every run of their variant (here: training seeds); each run's own "
-        "counts, with (hot/cold) the bottle its gripper reached first, prompted / other:",
+        "counts, with (hot/cold) the bottle its gripper reached first, prompted / other, and the "
+        "median offset from the prompted bottle's axis at the first close:",
         "",
-        "| case | lighting | filter | variant | run | N | success | reached prompted / other |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | lighting | filter | variant | run | N | success | reached prompted / other "
+        "| offset at first close |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for run, c in rows:
         choice = "" if c.chose_prompted is None else f"{c.chose_prompted} / {c.chose_other}"
+        off = c.close_offset_median_m
+        offset = "" if off is None else f"{100 * off:.1f} cm"
         lines.append(
             f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | `{run}` | "
-            f"{c.trials} | {c.successes}/{c.trials} | {choice} |"
+            f"{c.trials} | {c.successes}/{c.trials} | {choice} | {offset} |"
         )
     return [*lines, ""]
 

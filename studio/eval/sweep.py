@@ -114,12 +114,12 @@ def describe_run(ref: RunRef) -> str:
     changed = diffs[nearest] | changed_from(
         dataclasses.asdict(PRESETS[nearest].train), train, ignore_train
     )
-    if not changed:
-        name = f"preset {nearest}"
-    elif len(changed) <= 3:
-        name = f"preset {nearest} with " + ", ".join(f"{k}={v}" for k, v in changed.items())
-    else:
+    if len(diffs[nearest]) > 3:  # the model is the preset's in name only
         name = "custom model"
+    elif not changed:
+        name = f"preset {nearest}"
+    else:
+        name = f"preset {nearest} with " + ", ".join(f"{k}={v}" for k, v in changed.items())
     steps = config.get("train", {}).get("steps", "?")
     return f"{ref.variant}: {ref.path} ({ref.checkpoint}, {name}, {steps} steps)"
 

@@ -75,6 +75,13 @@ def test_the_report_names_each_run_by_its_preset_and_what_it_changed(runs, tmp_p
     assert describe_run(RunRef(str(old), "rgbt", None, "s.pt")).endswith(
         "(s.pt, preset tiny with horizon=16, 2 steps)"
     )
+    # a cpu run trained before the preset dropped the RGB crop: it cropped, and says so
+    old_cpu = preset("cpu").to_dict()
+    del old_cpu["train"]["rgb_crop"]
+    (old / "config.json").write_text(json.dumps(old_cpu))
+    assert describe_run(RunRef(str(old), "rgbt", None, "s.pt")).endswith(
+        "(s.pt, preset cpu with rgb_crop=0.7, 1500 steps)"
+    )
 
 
 def test_the_plan_pairs_cells_by_seed_and_takes_scenario_iii_n_apart(runs):

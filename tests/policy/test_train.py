@@ -13,7 +13,7 @@ import time
 import pytest
 import torch
 
-from policy.config import PolicyError, TrainConfig, preset
+from policy.config import PRESETS, PolicyError, TrainConfig, preset
 from policy.data import SyntheticEpisodes
 from policy.inference import Policy, checkpoint_paths, load_checkpoint
 from policy.train import lr_factor, resolve_device, train
@@ -112,8 +112,32 @@ def test_resume_refuses_a_different_config(tmp_path):
     cfg = _cfg(steps=2)
     train(cfg, _source(cfg), tmp_path, device="cpu")
     other = _cfg(steps=2, lr=1e-4)
-    with pytest.raises(PolicyError, match="another config"):
+    with pytest.raises(
+        PolicyError, match=r"another config \(train\.lr: run 0\.003, given 0\.0001\)"
+    ):
         train(other, _source(other), tmp_path, device="cpu")
+
+
+def test_the_rgb_crop_of_the_run_config_reaches_the_augmentation(tmp_path, monkeypatch):
+    import policy.data
+
+    seen: list[tuple[float, float]] = []
+    real = policy.data.augment_rgb
+
+    def recording(image, size, rng, aug):  # the real augmentation, its ranges noted
+        seen.append(aug.crop_scale)
+        return real(image, size, rng, aug)
+
+    monkeypatch.setattr(policy.data, "augment_rgb", recording)
+    for crop in (1.0, 0.5):
+        cfg = _cfg(steps=1, rgb_crop=crop)
+        train(cfg, _source(cfg), tmp_path / str(crop), device="cpu")
+        assert seen and set(seen) == {(crop, 1.0)}
+        seen.clear()
+    assert PRESETS["cpu"].train.rgb_crop == 1.0  # the cpu preset does not crop
+    assert PRESETS["paper"].train.rgb_crop == PRESETS["tiny"].train.rgb_crop == 0.7
+    with pytest.raises(PolicyError, match=r"rgb_crop must be in \(0, 1\], got 0\.0"):
+        TrainConfig(rgb_crop=0.0)
 
 
 def test_source_and_model_horizons_must_agree(tmp_path):
