@@ -269,8 +269,9 @@ PRESETS: dict[str, RunConfig] = {
             log_every=10,
             checkpoint_every=250,
             early_frac=0.5,
-            # No random resized crop of the RGB view: at 64 px it moves a bottle by up to ~10 px
-            # with the action unchanged, so RGB cannot tell the policy where to grasp
+            # No random resized crop of the RGB view: at 64 px it moves a point of the view by up
+            # to 6 px at its centre and 13 px at its edges with the action unchanged, so RGB
+            # cannot tell the policy where to grasp
             # (docs/training.md, "The RGB crop and the grasp's aim"); the photometric
             # perturbations stay.
             rgb_crop=1.0,
