@@ -264,7 +264,8 @@ def run_sweep(args: argparse.Namespace) -> int:
         time_limit_s=args.time_limit,
     )
     out = Path(args.out)
-    resumed = sum(t.key in read_trials(out / TRIALS_FILE) for t in tasks)
+    done = read_trials(out / TRIALS_FILE)  # once: the file holds every finished trial
+    resumed = sum(t.key in done for t in tasks)
     with _bar(args.json) as bar:
         records = sweep(
             tasks,
