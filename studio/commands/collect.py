@@ -4,6 +4,13 @@ Records through exactly the code the studio uses (TeleopSession -> recorder.Reco
 adds episodes; nothing already recorded is overwritten. Episodes are auto-labelled by the
 scenario's success predicate. Seeds run from --seed upwards; layout variants cycle through the
 scenario's training variants unless --variant is given.
+
+`--counterbalance` (hot_cold) records each layout seed under every prompt, with the bottles as
+drawn and swapped (`Scenario.swap`): four episodes per seed with identical RGB and depth, each
+bottle the target under each prompt. In such a dataset no layout predicts the demonstrated
+target by itself, so a policy cannot lower its loss by memorising layouts; only the thermal view
+read together with the prompt does. A full factorial design, as an experimenter counterbalances
+conditions.
 """
 
 from __future__ import annotations
@@ -11,9 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from studio.errors import StudioError
+
+if TYPE_CHECKING:
+    from studio.sim.scenarios.base import Scenario
+    from studio.sim.scene import WorldConfig
 
 
 def register(sub: Any) -> None:
@@ -35,10 +46,55 @@ def register(sub: Any) -> None:
         "are evaluated with the same",
     )
     p.add_argument(
+        "--counterbalance",
+        action="store_true",
+        help="record each layout seed under every prompt, targets as drawn and swapped "
+        "(hot_cold: 4 episodes per seed; --episodes must be a multiple of 4)",
+    )
+    p.add_argument(
         "--no-sensors", action="store_true", help="skip camera frames (joint streams only)"
     )
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
+
+
+def episode_configs(args: argparse.Namespace, cls: type[Scenario]) -> list[WorldConfig]:
+    """The worlds to record, in order; StudioError for a --counterbalance the scenario cannot."""
+    from studio.sim.scene import WorldConfig
+
+    def config(seed: int, prompt: str | None, swap: bool = False) -> WorldConfig:
+        variant = args.variant or cls.training_variants[seed % len(cls.training_variants)]
+        return WorldConfig(
+            args.scenario,
+            seed=seed,
+            prompt=prompt,
+            lighting=args.lighting,
+            thermal_gain=args.thermal_gain,
+            variant=variant,
+            swap=swap,
+        )
+
+    if not args.counterbalance:
+        return [config(args.seed + i, args.prompt) for i in range(args.episodes)]
+    if not cls.swappable:
+        raise StudioError(
+            f"--counterbalance needs a scenario whose two targets can swap; {cls.name!r} has "
+            "none (accepted: hot_cold)"
+        )
+    if args.prompt is not None:
+        raise StudioError("--counterbalance records every prompt; drop --prompt")
+    group = 2 * len(cls.prompts)
+    if args.episodes % group:
+        raise StudioError(
+            f"--counterbalance records {group} episodes per seed; --episodes must be a "
+            f"multiple of {group}, got {args.episodes}"
+        )
+    return [
+        config(args.seed + i, prompt, swap)
+        for i in range(args.episodes // group)
+        for prompt in cls.prompts
+        for swap in (False, True)
+    ]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
 
     from recorder import Recorder, RecorderConfig
     from studio.sim.scenarios import scenario_class
-    from studio.sim.scene import WorldConfig
     from studio.teleop.episode import run_scripted_episode
 
     cls = scenario_class(args.scenario)
@@ -68,18 +123,7 @@ def run(args: argparse.Namespace) -> int:
             f"Scenario {cls.name!r} does not accept the prompt {args.prompt!r}; "
             f"accepted: {list(cls.prompts)}"
         )
-    configs = [
-        WorldConfig(
-            args.scenario,
-            seed=args.seed + i,
-            prompt=args.prompt,
-            lighting=args.lighting,
-            thermal_gain=args.thermal_gain,
-            variant=args.variant
-            or cls.training_variants[(args.seed + i) % len(cls.training_variants)],
-        )
-        for i in range(args.episodes)
-    ]
+    configs = episode_configs(args, cls)
     try:
         recorder = Recorder.create(args.out, config=RecorderConfig(on_backlog="block"))
     except OSError as exc:

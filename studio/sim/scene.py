@@ -55,6 +55,7 @@ class WorldConfig:
     prompt: str | None = None
     lighting: str = "normal"
     thermal_gain: str = "auto"  # the thermal camera's gain (`studio/sim/thermal.py`, GAINS)
+    swap: bool = False  # the layout's two targets trade roles (`Scenario.swap`, hot_cold only)
 
     def __post_init__(self) -> None:
         if self.lighting not in LIGHTINGS:
@@ -177,7 +178,11 @@ class World:
     def __init__(self, config: WorldConfig):
         self.config = config
         self.scenario = make_scenario(
-            config.scenario, seed=config.seed, variant=config.variant, prompt=config.prompt
+            config.scenario,
+            seed=config.seed,
+            variant=config.variant,
+            prompt=config.prompt,
+            swap=config.swap,
         )
         spec, self.slave, self.master = build_spec(self.scenario)
         self.model = spec.compile()

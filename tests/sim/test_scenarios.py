@@ -46,6 +46,19 @@ def test_hot_cold_prompt_names_the_target_and_the_other_bottle_is_an_obstacle():
     assert s.temperature_c["hot_bottle"] > 55 and s.temperature_c["cold_bottle"] < 22
 
 
+def test_swap_trades_the_bottles_places_and_keeps_the_layout():
+    a = make_scenario("hot_cold", seed=11, prompt="Pick the hot water bottle")
+    b = make_scenario("hot_cold", seed=11, prompt="Pick the hot water bottle", swap=True)
+    assert b.xy["hot_bottle"] == a.xy["cold_bottle"] and b.xy["cold_bottle"] == a.xy["hot_bottle"]
+    assert b.temperature_c == a.temperature_c and b.target == "hot_bottle"
+
+
+@pytest.mark.parametrize("name", ["buried", "mirror"])
+def test_swap_is_refused_where_there_is_no_pair_of_targets(name):
+    with pytest.raises(StudioError, match=r"no pair of targets to swap.*\['hot_cold'\]"):
+        make_scenario(name, swap=True)
+
+
 def test_distractor_only_in_evaluation_variants():
     assert "opaque_distractor" not in REGISTRY["hot_cold"].training_variants
     s = make_scenario("hot_cold", variant="opaque_distractor")

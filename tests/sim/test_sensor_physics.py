@@ -25,6 +25,18 @@ def test_hot_and_cold_bottles_look_the_same_in_rgb_and_differ_in_thermal(snapsho
     assert thermal_rgb[hot_t].mean() - thermal_rgb[cold_t].mean() > 100
 
 
+def test_swapped_bottles_leave_rgb_and_depth_unchanged_and_move_the_heat(snapshot):
+    kw = {"seed": 3, "variant": "opaque", "prompt": "Pick the hot water bottle"}
+    a, b = snapshot("hot_cold", **kw), snapshot("hot_cold", **kw, swap=True)
+    assert np.array_equal(a.image("rgb"), b.image("rgb"))
+    assert np.array_equal(a.depth_m, b.depth_m)
+    # the hot bottle now stands where the cold one stood, and the thermal view shows it there
+    assert np.array_equal(a.mask("hot_bottle", "thermal"), b.mask("cold_bottle", "thermal"))
+    t_a, t_b = a.thermal_c, b.thermal_c
+    where_hot_was = a.mask("hot_bottle", "thermal")
+    assert np.median(t_a[where_hot_was]) - np.median(t_b[where_hot_was]) > 30.0
+
+
 def test_hot_and_cold_bottles_are_indistinguishable_in_depth(snapshot):
     s = snapshot("hot_cold", seed=3, variant="opaque")
     scenario = make_scenario("hot_cold", seed=3, variant="opaque")

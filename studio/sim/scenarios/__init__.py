@@ -19,6 +19,11 @@ def scenario_class(name: str) -> type[Scenario]:
 
 
 def make_scenario(
-    name: str, *, seed: int = 0, variant: str | None = None, prompt: str | None = None
+    name: str,
+    *,
+    seed: int = 0,
+    variant: str | None = None,
+    prompt: str | None = None,
+    swap: bool = False,
 ) -> Scenario:
-    return scenario_class(name)(seed=seed, variant=variant, prompt=prompt)
+    return scenario_class(name)(seed=seed, variant=variant, prompt=prompt, swap=swap)

@@ -51,9 +51,18 @@ class Scenario(ABC):
     variants: ClassVar[tuple[str, ...]]
     training_variants: ClassVar[tuple[str, ...]]
     end_effector: ClassVar[str]
+    # Whether the layout's two candidate targets can trade roles (`swap`): hot_cold's bottles.
+    swappable: ClassVar[bool] = False
     ambient_c: float = AMBIENT_C
 
-    def __init__(self, *, seed: int = 0, variant: str | None = None, prompt: str | None = None):
+    def __init__(
+        self,
+        *,
+        seed: int = 0,
+        variant: str | None = None,
+        prompt: str | None = None,
+        swap: bool = False,
+    ):
         if variant is None:
             variant = self.variants[0]
         if variant not in self.variants:
@@ -72,6 +81,12 @@ class Scenario(ABC):
                 f"accepted: {list(self.prompts)}"
             )
         self.prompt = prompt
+        if swap and not self.swappable:
+            raise StudioError(
+                f"Scenario {self.name!r} has no pair of targets to swap; swap is accepted by: "
+                "['hot_cold']"
+            )
+        self.swap = bool(swap)
         self._draw_layout()
 
     @abstractmethod
@@ -108,4 +123,5 @@ class Scenario(ABC):
             "seed": self.seed,
             "variant": self.variant,
             "prompt": self.prompt,
+            "swap": self.swap,
         }

@@ -4,6 +4,10 @@ with hot water (~60 degC) and one with cold (~20 degC); the prompt names which t
 Both bottles share geometry and colour, so RGB and depth cannot tell them apart; only the LWIR
 view can. The evaluation variants add an upright heated distractor (a heat source that is also
 an obstacle) that never appears in training.
+
+`swap` gives the same layout (positions, temperatures) with the two bottles trading places, so
+a seed recorded under both prompts, as drawn and swapped, shows the same RGB and depth with
+each bottle the target once under each prompt (`safenight collect --counterbalance`).
 """
 
 from __future__ import annotations
@@ -32,12 +36,13 @@ class HotCold(Scenario):
     variants = ("opaque", "transparent", "opaque_distractor", "transparent_distractor")
     training_variants = ("opaque", "transparent")
     end_effector = "gripper"
+    swappable = True
 
     def _draw_layout(self) -> None:
         r = self.rng
         x = r.uniform(0.45, 0.57, size=2)
         y = np.array([r.uniform(0.09, 0.17), -r.uniform(0.09, 0.17)])
-        hot_left = bool(r.integers(2))
+        hot_left = bool(r.integers(2)) != self.swap
         order = (0, 1) if hot_left else (1, 0)
         self.xy = {
             "hot_bottle": (x[order[0]], y[order[0]]),
