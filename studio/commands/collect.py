@@ -77,9 +77,11 @@ def episode_configs(args: argparse.Namespace, cls: type[Scenario]) -> list[World
     if not args.counterbalance:
         return [config(args.seed + i, args.prompt) for i in range(args.episodes)]
     if not cls.swappable:
+        from studio.sim.scenarios import swappable_scenarios
+
         raise StudioError(
             f"--counterbalance needs a scenario whose two targets can swap; {cls.name!r} has "
-            "none (accepted: hot_cold)"
+            f"none (accepted: {swappable_scenarios()})"
         )
     if args.prompt is not None:
         raise StudioError("--counterbalance records every prompt; drop --prompt")

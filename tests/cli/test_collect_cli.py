@@ -19,29 +19,41 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("scenario", "args", "message"),
     [
-        (["--thermal-gain", "agc"], "Unknown thermal gain 'agc'; available: ['auto', 'ambient']"),
-        (["--variant", "glass"], "Scenario 'hot_cold' has no variant 'glass'; available"),
-        (["--episodes", "0"], "--episodes must be at least 1, got 0"),
         (
+            "hot_cold",
+            ["--thermal-gain", "agc"],
+            "Unknown thermal gain 'agc'; available: ['auto', 'ambient']",
+        ),
+        (
+            "hot_cold",
+            ["--variant", "glass"],
+            "Scenario 'hot_cold' has no variant 'glass'; available",
+        ),
+        ("hot_cold", ["--episodes", "0"], "--episodes must be at least 1, got 0"),
+        (
+            "hot_cold",
             ["--counterbalance", "--episodes", "6"],
             "--episodes must be a multiple of 4, got 6",
         ),
         (
+            "hot_cold",
             ["--counterbalance", "--episodes", "4", "--prompt", "Pick the hot water bottle"],
             "--counterbalance records every prompt; drop --prompt",
         ),
         (
-            ["mirror", "--counterbalance", "--episodes", "4"],
-            "--counterbalance needs a scenario whose two targets can swap; 'mirror' has none",
+            "mirror",
+            ["--counterbalance", "--episodes", "4"],
+            "--counterbalance needs a scenario whose two targets can swap; 'mirror' has none "
+            "(accepted: ['hot_cold'])",
         ),
     ],
 )
-def test_bad_input_gets_one_line_and_exit_code_2(tmp_path: Path, args: list[str], message: str):
+def test_bad_input_gets_one_line_and_exit_code_2(
+    tmp_path: Path, scenario: str, args: list[str], message: str
+):
     args = ["--episodes", "1", *args] if "--episodes" not in args else args
-    scenario = "mirror" if "mirror" in args else "hot_cold"
-    args = [a for a in args if a != "mirror"]
     r = run("collect", "--scenario", scenario, *args, "--out", str(tmp_path / "data"))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()

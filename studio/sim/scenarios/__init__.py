@@ -18,6 +18,11 @@ def scenario_class(name: str) -> type[Scenario]:
         raise StudioError(f"Unknown scenario {name!r}; available: {sorted(REGISTRY)}") from None
 
 
+def swappable_scenarios() -> list[str]:
+    """The scenarios whose two candidate targets can trade roles (`Scenario.swap`)."""
+    return sorted(name for name, cls in REGISTRY.items() if cls.swappable)
+
+
 def make_scenario(
     name: str,
     *,

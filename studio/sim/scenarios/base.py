@@ -82,9 +82,11 @@ class Scenario(ABC):
             )
         self.prompt = prompt
         if swap and not self.swappable:
+            from studio.sim.scenarios import swappable_scenarios
+
             raise StudioError(
                 f"Scenario {self.name!r} has no pair of targets to swap; swap is accepted by: "
-                "['hot_cold']"
+                f"{swappable_scenarios()}"
             )
         self.swap = bool(swap)
         self._draw_layout()
