@@ -38,6 +38,19 @@ class RGBAugment:
         if not 0.0 <= self.channel_gain < 1.0:
             raise PolicyError(f"RGBAugment.channel_gain must be in [0, 1), got {self.channel_gain}")
 
+    @classmethod
+    def crop_only(cls, crop_scale: tuple[float, float]) -> RGBAugment:
+        """The random resized crop alone: every photometric factor 1, no noise."""
+        one = (1.0, 1.0)
+        return cls(
+            crop_scale,
+            brightness=one,
+            contrast=one,
+            saturation=one,
+            channel_gain=0.0,
+            noise_std=(0.0, 0.0),
+        )
+
 
 DEFAULT_RGB_AUGMENT = RGBAugment()
 

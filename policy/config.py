@@ -192,6 +192,9 @@ class TrainConfig:
     # The smallest area fraction the RGB view's random resized crop keeps (policy/augment.py);
     # 1.0: no crop (the photometric perturbations stay).
     rgb_crop: float = DEFAULT_RGB_CROP
+    # False: the RGB view gets the crop only, none of the photometric perturbations (brightness,
+    # contrast, saturation, channel gain, noise); the ablation of the asymmetric augmentation.
+    rgb_photometric: bool = True
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")

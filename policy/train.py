@@ -235,7 +235,8 @@ def train(
     )
     per_step = cfg.batch_size * cfg.grad_accum * world
     early = _early_samples(source, cfg)
-    aug = RGBAugment(crop_scale=(cfg.rgb_crop, 1.0))
+    crop = (cfg.rgb_crop, 1.0)
+    aug = RGBAugment(crop_scale=crop) if cfg.rgb_photometric else RGBAugment.crop_only(crop)
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
     step = saved_step = start
     with _sigterm_sets(stop):

@@ -1,6 +1,7 @@
-"""`safenight eval | eval-sweep | attention | reproduce`: the paper's Table I protocol in
-simulation (studio/eval), one cell, the whole sweep with its report, the attention ablation, and
-the end-to-end pipeline (collect -> train the four variants -> sweep -> report).
+"""`safenight eval | eval-sweep | attention | view-reliance | reproduce`: the paper's Table I
+protocol in simulation (studio/eval), one cell, the whole sweep with its report, the attention
+ablation, how much a policy reads each view, and the end-to-end pipeline (collect -> train the
+four variants -> sweep -> report).
 """
 
 from __future__ import annotations
@@ -86,6 +87,17 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_attention)
+
+    p = sub.add_parser(
+        "view-reliance", help="how far the first proposal moves when each view is blanked"
+    )
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a trained run")
+    p.add_argument("--case", required=True, choices=CASES, help="the trials' worlds")
+    p.add_argument("--lighting", default="normal", choices=LIGHTINGS)
+    p.add_argument("--trials", type=int, default=20, help="world seeds (at least 2)")
+    p.add_argument("--seed", type=int, default=1000, help="world seed of the first")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_reliance)
 
     p = sub.add_parser("reproduce", help="collect, train the four variants, sweep, report")
     p.add_argument("--scenario", required=True, choices=SCENARIOS)
@@ -341,6 +353,36 @@ def run_attention(args: argparse.Namespace) -> int:
                 f"{100 * m['hot_mass']:.1f}% (area {100 * m['hot_area']:.1f}%)"
             )
         print(f"overlays in {args.out}")
+    return 0
+
+
+def run_reliance(args: argparse.Namespace) -> int:
+    from studio.eval.reliance import load_policy, run_view_reliance
+
+    policy = load_policy(args.checkpoint, args.case, trials=args.trials, lighting=args.lighting)
+    with _bar(args.json) as bar:
+        task = bar.add_task("observations", total=args.trials, info="")
+        out = run_view_reliance(
+            args.checkpoint,
+            args.case,
+            trials=args.trials,
+            seed=args.seed,
+            lighting=args.lighting,
+            policy=policy,
+            on_trial=lambda k, n: bar.update(task, completed=k),
+        )
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"{out['variant']} on {out['case']} ({out['trials']} worlds): first proposal "
+            f"{100 * out['displacement_m']:.1f} cm; layout spread "
+            f"{100 * out['layout_spread_m']:.2f} cm, noise spread "
+            f"{100 * out['noise_spread_m']:.2f} cm"
+        )
+        for view, m in out["blank"].items():
+            mean, most = 100 * m["mean_m"], 100 * m["max_m"]
+            print(f"  {view} blanked: moves it {mean:.2f} cm (max {most:.2f})")
     return 0
 
 

@@ -62,6 +62,13 @@ def register(sub: Any) -> None:
         help="smallest area fraction the RGB random resized crop keeps, in (0, 1]; 1: no crop "
         "(preset default: cpu 1, paper 0.7)",
     )
+    p.add_argument(
+        "--rgb-photometric",
+        default=None,
+        action=argparse.BooleanOptionalAction,
+        help="the RGB view's photometric augmentation (brightness, contrast, saturation, "
+        "colour gain, noise); --no-rgb-photometric keeps the crop only (default: on)",
+    )
     p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
     for flag, what in _MODEL_SWITCHES:
         switch = argparse.BooleanOptionalAction
@@ -100,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         ("early_frac", args.early_frac),
         ("early_steps", args.early_steps),
         ("rgb_crop", args.rgb_crop),
+        ("rgb_photometric", args.rgb_photometric),
     )
     overrides = {k: v for k, v in given if v is not None}
     config = preset(args.preset, model=model, **overrides)

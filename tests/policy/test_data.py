@@ -82,13 +82,11 @@ def test_augmentation_can_darken_rgb_to_night_levels():
 def test_augmentation_without_crop_keeps_where_things_are_in_the_view():
     image = np.zeros((224, 224, 3), np.uint8)
     image[140:168, 42:70] = 255  # a bright square: cells (40-48, 12-20) of the 64 px view
-    neutral = {"contrast": (1.0, 1.0), "saturation": (1.0, 1.0), "channel_gain": 0.0}
-    neutral |= {"brightness": (1.0, 1.0), "noise_std": (0.0, 0.0)}
-    aug = RGBAugment(crop_scale=(1.0, 1.0), **neutral)
+    aug = RGBAugment.crop_only((1.0, 1.0))  # no photometric perturbation either
     for seed in range(5):
         out = augment_rgb(image, 64, np.random.default_rng(seed), aug)
         np.testing.assert_array_equal(out, resize_view(image, 64))
-    cropped = RGBAugment(crop_scale=(0.7, 0.7), **neutral)  # the default's smallest crop
+    cropped = RGBAugment.crop_only((0.7, 0.7))  # the default's smallest crop
     moved = [augment_rgb(image, 64, np.random.default_rng(seed), cropped) for seed in range(5)]
     centres = [np.argwhere(m.mean(axis=-1) > 128).mean(axis=0) for m in moved]
     assert max(float(np.abs(c - (43.5, 15.5)).max()) for c in centres) > 2.0

@@ -118,21 +118,22 @@ def test_resume_refuses_a_different_config(tmp_path):
         train(other, _source(other), tmp_path, device="cpu")
 
 
-def test_the_rgb_crop_of_the_run_config_reaches_the_augmentation(tmp_path, monkeypatch):
+def test_the_rgb_augmentation_of_the_run_config_reaches_the_views(tmp_path, monkeypatch):
     import policy.data
 
-    seen: list[tuple[float, float]] = []
+    seen: list[tuple[tuple[float, float], tuple[float, float], float]] = []
     real = policy.data.augment_rgb
 
     def recording(image, size, rng, aug):  # the real augmentation, its ranges noted
-        seen.append(aug.crop_scale)
+        seen.append((aug.crop_scale, aug.brightness, aug.noise_std[1]))
         return real(image, size, rng, aug)
 
     monkeypatch.setattr(policy.data, "augment_rgb", recording)
-    for crop in (1.0, 0.5):
-        cfg = _cfg(steps=1, rgb_crop=crop)
-        train(cfg, _source(cfg), tmp_path / str(crop), device="cpu")
-        assert seen and set(seen) == {(crop, 1.0)}
+    for crop, photometric in ((1.0, True), (0.5, True), (0.5, False)):
+        cfg = _cfg(steps=1, rgb_crop=crop, rgb_photometric=photometric)
+        train(cfg, _source(cfg), tmp_path / f"{crop}-{photometric}", device="cpu")
+        light = (0.25, 1.3) if photometric else (1.0, 1.0)
+        assert seen and set(seen) == {((crop, 1.0), light, 12.0 if photometric else 0.0)}
         seen.clear()
     assert PRESETS["cpu"].train.rgb_crop == 1.0  # the cpu preset does not crop
     assert PRESETS["paper"].train.rgb_crop == PRESETS["tiny"].train.rgb_crop == 0.7

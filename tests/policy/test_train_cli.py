@@ -30,10 +30,12 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
     flags += ["--keypoint-fourier", "3", "--keypoint-cross-view"]
     train_flags = ["--prompt-film", "--lr", "5e-4", "--rgb-crop", "1.0", "--device", "cpu"]
+    train_flags += ["--no-rgb-photometric"]
     assert main([*argv, *flags, *train_flags]) == 0
     capsys.readouterr()
     config = json.loads((out / "config.json").read_text())
     assert config["train"]["lr"] == 5e-4 and config["train"]["rgb_crop"] == 1.0
+    assert config["train"]["rgb_photometric"] is False
     model = config["model"]
     assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
     assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
