@@ -31,8 +31,14 @@ Progress = Callable[[str, int, int, str], None]
 # Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one), as the
 # runs in docs/results.md do. Buried: the thermal bloom moves the keypoints by ~0.03 of the view
 # over the whole area the target is drawn from; Fourier features of the coordinates let the
-# head read that in the preset's 1500 steps (docs/training.md, "Buried").
-KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {"buried": {"keypoint_fourier": 6}}
+# head read that in the preset's 1500 steps (docs/training.md, "Buried"). Scenario III: without
+# them an rgb run's first proposal does not depend on its RGB view at all (`safenight
+# view-reliance`: blanking it moves the proposal < 0.1 mm; single box 10/20, chance), with them
+# it reads it (single box 20/20; docs/training.md, "Do the policies read their cameras?").
+KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {
+    "buried": {"keypoint_fourier": 6},
+    "mirror": {"keypoint_fourier": 6},
+}
 
 
 def scenario_model(scenario: str, preset_name: str) -> dict[str, Any]:

@@ -285,12 +285,13 @@ def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_pat
     assert not bad.exists()
 
 
-def test_reproduce_trains_buried_with_keypoint_fourier_features_on_the_cpu_preset():
+def test_reproduce_trains_buried_and_mirror_with_keypoint_fourier_features_on_the_cpu_preset():
     from policy.config import preset
     from studio.eval.pipeline import scenario_model
 
-    assert scenario_model("buried", "cpu") == {"keypoint_fourier": 6}
-    assert scenario_model("hot_cold", "cpu") == {} and scenario_model("mirror", "cpu") == {}
+    assert scenario_model("buried", "cpu") == scenario_model("mirror", "cpu")
+    assert scenario_model("mirror", "cpu") == {"keypoint_fourier": 6}
+    assert scenario_model("hot_cold", "cpu") == {}
     assert scenario_model("buried", "tiny") == {}  # no keypoints backbone: nothing to change
     model = preset("cpu", model={"variant": "rgbt", **scenario_model("buried", "cpu")}).model
     assert model.keypoint_fourier == 6 and model.backbone == "keypoints"
