@@ -2,9 +2,10 @@
 
 Only the RGB view is perturbed, strongly: a random resized crop (none when the run's
 `TrainConfig.rgb_crop` is 1, as in the cpu preset), brightness (down to night-like levels),
-contrast, per-channel colour gain, saturation and Gaussian noise. Thermal and depth get
-the same deterministic resize as at inference, so the policy learns to lean on them when the
-visible image is unreliable. All images here are `(H, W, 3)` uint8.
+contrast, per-channel colour gain, saturation and Gaussian noise (all of them off, the crop
+kept, when `TrainConfig.rgb_photometric` is False: the augmentation's ablation). Thermal and
+depth get the same deterministic resize as at inference, so the policy learns to lean on them
+when the visible image is unreliable. All images here are `(H, W, 3)` uint8.
 """
 
 from __future__ import annotations
