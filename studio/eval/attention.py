@@ -155,6 +155,7 @@ def _observe(
     seed: int, variant: str, thermal_gain: str
 ) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """The initial observation of hot_cold seed `seed`, its LWIR temperatures and hot mask."""
+    from studio.eval.rollout import policy_observation
     from studio.sim.scene import World, WorldConfig
     from studio.sim.sensors import SensorRig
 
@@ -170,15 +171,7 @@ def _observe(
     finally:
         rig.close()
     hot = [world.model.geom(n).id for n in ("hot_bottle_body", "hot_bottle_cap")]
-    width = sum(float(world.data.joint(j).qpos[0]) for j in world.slave.finger_joints)
-    obs = {
-        "rgb": frames.rgb,
-        "thermal": frames.thermal_rgb,
-        "depth": frames.depth_rgb,
-        "prompt": PROMPT,
-        "state": np.append(world.slave_q(), width),
-    }
-    return obs, frames.thermal_c, np.isin(ids, hot)
+    return policy_observation(world, frames), frames.thermal_c, np.isin(ids, hot)
 
 
 def _mean(ms: list[MapMetrics]) -> dict[str, Any]:

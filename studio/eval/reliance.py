@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 def first_observation(case: str, seed: int, lighting: str, thermal_gain: str) -> dict[str, Any]:
     """The observation a trial of `case` at world seed `seed` gives its policy first."""
     from studio.eval.protocol import TrialSpec
+    from studio.eval.rollout import policy_observation
     from studio.sim.scene import World
     from studio.sim.sensors import SensorRig
 
@@ -43,13 +44,7 @@ def first_observation(case: str, seed: int, lighting: str, thermal_gain: str) ->
         frames = rig.render(world.data, 0)
     finally:
         rig.close()
-    return {
-        "rgb": frames.rgb,
-        "thermal": frames.thermal_rgb,
-        "depth": frames.depth_rgb,
-        "prompt": world.scenario.prompt,
-        "state": np.append(world.slave_q(), world.gripper_width()),
-    }
+    return policy_observation(world, frames)
 
 
 def displacement(policy: Any, observation: dict[str, Any], noise_seed: int) -> np.ndarray:

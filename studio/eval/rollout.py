@@ -74,6 +74,18 @@ class RolloutOutcome:
     episode_id: str | None = None
 
 
+def policy_observation(world: World, frames: Frames) -> dict[str, Any]:
+    """What a policy is given at one step: the three views, the prompt, and the state
+    (the slave's joints and its gripper's opening)."""
+    return {
+        "rgb": frames.rgb,
+        "thermal": frames.thermal_rgb,
+        "depth": frames.depth_rgb,
+        "prompt": world.scenario.prompt,
+        "state": np.append(world.slave_q(), world.gripper_width()),
+    }
+
+
 def filter_for(world: World, *, margin_m: float = 0.0) -> SafetyFilter:
     """The scenario's filter (with `margin_m` subtracted from every distance)."""
     s = world.scenario
@@ -147,13 +159,7 @@ class Rollout:
         w = self.world
         q = w.slave_q()
         frames = self._render()
-        obs = {
-            "rgb": frames.rgb,
-            "thermal": frames.thermal_rgb,
-            "depth": frames.depth_rgb,
-            "prompt": w.scenario.prompt,
-            "state": np.append(q, w.gripper_width()),
-        }
+        obs = policy_observation(w, frames)
         action = np.asarray(self.policy.act(obs), dtype=float)
         if self.first_action is None:
             self.first_action = action.copy()
