@@ -23,6 +23,8 @@ SCENARIOS = ("hot_cold", "buried", "mirror")
 PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # studio.eval.protocol's
 CASES = (*PAPER_CASES, "hot_cold_seen")  # + the diagnostic: hot/cold in the training layouts
 LIGHTINGS = ("normal", "dim")
+HELD_OUT_SEED = 1000  # studio.eval.protocol's: collection counts from 0, evaluation from here
+HELD = f"default {HELD_OUT_SEED}: held out from the demonstrations' seeds, which count from 0"
 
 
 def register(sub: Any) -> None:
@@ -38,7 +40,9 @@ def register(sub: Any) -> None:
     p.add_argument("--lighting", default="normal", choices=LIGHTINGS)
     p.add_argument("--filter", default="on", choices=("on", "off"), help="the CBF-QP filter")
     p.add_argument("--trials", type=int, default=None, help="N (default: the paper's 50 / 20)")
-    p.add_argument("--seed", type=int, default=0, help="world seed of the first trial")
+    p.add_argument(
+        "--seed", type=int, default=HELD_OUT_SEED, help=f"world seed of the first trial ({HELD})"
+    )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
@@ -64,7 +68,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--lightings", nargs="+", default=list(LIGHTINGS), choices=LIGHTINGS)
     p.add_argument("--filters", nargs="+", default=["off", "on"], choices=("off", "on"))
-    p.add_argument("--seed", type=int, default=0, help="world seed of trial 0 of every cell")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=HELD_OUT_SEED,
+        help=f"world seed of trial 0 of every cell ({HELD})",
+    )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument("--oracle", action="store_true", help="add the scripted expert's ceiling row")
     p.add_argument(
@@ -95,7 +104,7 @@ def register(sub: Any) -> None:
     p.add_argument("--case", required=True, choices=CASES, help="the trials' worlds")
     p.add_argument("--lighting", default="normal", choices=LIGHTINGS)
     p.add_argument("--trials", type=int, default=20, help="world seeds (at least 2)")
-    p.add_argument("--seed", type=int, default=1000, help="world seed of the first")
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="world seed of the first")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_reliance)
 
@@ -110,7 +119,13 @@ def register(sub: Any) -> None:
     p.add_argument("--variants", nargs="+", default=["rgb", "rgbd", "rgbt", "rgbtd"])
     p.add_argument("--jobs", type=int, default=1, help="sweep worker processes")
     p.add_argument("--device", default="cpu", help="training device: cpu, cuda, auto")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="world seed of the first demonstration")
+    p.add_argument(
+        "--eval-seed",
+        type=int,
+        default=HELD_OUT_SEED,
+        help=f"world seed of the sweep's first trial ({HELD}; must miss the demonstrations')",
+    )
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
     )
@@ -404,6 +419,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         variants=tuple(args.variants),
         jobs=args.jobs,
         seed=args.seed,
+        eval_seed=args.eval_seed,
         device=args.device,
         time_limit_s=args.time_limit,
         thermal_gain=args.thermal_gain,

@@ -5,6 +5,10 @@ the report, for one scenario, in one resumable folder:
     OUT/runs/<scenario>/<variant>/  one training run per variant (`safenight train`'s)
     OUT/report/                     trials.jsonl and results.{md,csv,json,png}
 
+The demonstrations use world seeds `seed`.. (default 0) and the sweep `eval_seed`.. (default
+1000, `HELD_OUT_SEED`): a seed fixes a layout and its prompt, so the two ranges must not meet,
+and a config in which they would is refused.
+
 Every stage resumes: episodes already recorded are kept (new ones continue the seeds), a run
 resumes from its newest checkpoint (a finished one is a no-op), and the sweep skips trials
 already in trials.jsonl.
@@ -19,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
-from studio.eval.protocol import CASES, LIGHTINGS, PAPER_CASES
-from studio.eval.sweep import VARIANTS
+from studio.eval.protocol import CASES, HELD_OUT_SEED, LIGHTINGS, PAPER_CASES
+from studio.eval.sweep import PAPER_TRIALS, VARIANTS
 from studio.sim.thermal import GAINS
 
 log = logging.getLogger(__name__)
@@ -62,7 +66,8 @@ class PipelineConfig:
     variants: tuple[str, ...] = VARIANTS
     lightings: tuple[str, ...] = LIGHTINGS
     jobs: int = 1
-    seed: int = 0
+    seed: int = 0  # of the first demonstration
+    eval_seed: int = HELD_OUT_SEED  # world seed of the sweep's first trial in every cell
     device: str = "cpu"
     time_limit_s: float | None = None
     thermal_gain: str = "auto"  # of the collected demonstrations (studio/sim/thermal.py)
@@ -81,6 +86,27 @@ class PipelineConfig:
         for v in self.variants:
             if v not in VARIANTS:
                 raise StudioError(f"Unknown variant {v!r}; available: {list(VARIANTS)}")
+        for flag, value in (("--seed", self.seed), ("--eval-seed", self.eval_seed)):
+            if value < 0:
+                raise StudioError(f"{flag} must be at least 0, got {value}")
+        demo = (self.seed, self.seed + self.episodes - 1)
+        world = (self.eval_seed, self.eval_seed + self.max_trials - 1)
+        if world[0] <= demo[1] and demo[0] <= world[1]:
+            raise StudioError(
+                f"--eval-seed {self.eval_seed}: the sweep's world seeds {world[0]}-{world[1]} "
+                f"overlap the demonstrations' seeds {demo[0]}-{demo[1]} (a seed fixes the layout "
+                f"and prompt); accepted: an --eval-seed whose {self.max_trials} seeds miss "
+                f"them, e.g. {demo[1] + 1}"
+            )
+
+    @property
+    def max_trials(self) -> int:
+        """The most trials any cell of the sweep runs (world seeds eval_seed onwards)."""
+        per_case = []
+        for c in self.cases:
+            n = self.mirror_trials if self.mirror_trials and CASES[c] == "mirror" else self.trials
+            per_case.append(n or PAPER_TRIALS[c])
+        return max(per_case)
 
     @property
     def data_dir(self) -> Path:
@@ -183,7 +209,7 @@ def run_pipeline(
         mirror_trials=cfg.mirror_trials,
         cases=cfg.cases,
         lightings=cfg.lightings,
-        seed=cfg.seed,
+        seed=cfg.eval_seed,
         time_limit_s=cfg.time_limit_s,
     )
     progress("sweep", 0, len(tasks), "")
@@ -204,8 +230,9 @@ def meta_for(cfg: PipelineConfig, runs: Sequence[Any], command: str) -> dict[str
         "preset": cfg.preset,
         "trials_per_cell": f"{cfg.trials or 'paper'}"
         + (f", {cfg.mirror_trials} per Scenario III cell" if cfg.mirror_trials else ""),
-        "seed": cfg.seed,
+        "seed": cfg.eval_seed,
         "runs": "; ".join(describe_run(r) for r in runs),
-        "note": f"{cfg.episodes} scripted demonstrations of {cfg.scenario}; "
+        "note": f"{cfg.episodes} scripted demonstrations of {cfg.scenario} (seeds {cfg.seed}-"
+        f"{cfg.seed + cfg.episodes - 1}); "
         f"training steps {cfg.steps or 'preset default'}",
     }

@@ -64,6 +64,10 @@ CASES: dict[str, str] = {  # case -> scenario
     "mirror": "mirror",
 }
 PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # Table I's rows
+# A world seed fixes a scenario's layout and prompt whatever its variant (the heated distractor
+# is added to the same bottles), so evaluation must not reuse a demonstration's seed. Collection
+# counts from 0 (`safenight collect --seed`), evaluation from here on.
+HELD_OUT_SEED = 1000
 LIGHTINGS = ("normal", "dim")
 TEMPLATE_MAX_ANGLE_DEG = 45.0
 PATH_STEPS = 10

@@ -265,6 +265,33 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert main(argv) == 0  # everything resumes: nothing is recorded, trained or run again
     assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
+    trials = read_trials(tmp_path / "report" / TRIALS_FILE)
+    assert {r["seed"] for r in trials} == {1000}  # held out from the demonstration's seed 0
+
+
+def test_reproduce_refuses_evaluation_seeds_that_are_demonstration_seeds(tmp_path, capsys):
+    from studio.commands import eval as eval_cmd
+    from studio.eval import protocol
+    from studio.eval.pipeline import PipelineConfig
+
+    assert eval_cmd.HELD_OUT_SEED == protocol.HELD_OUT_SEED == 1000
+    assert PipelineConfig("hot_cold", tmp_path, episodes=192).max_trials == 50
+    assert PipelineConfig("mirror", tmp_path, trials=7, mirror_trials=3).max_trials == 3
+    out = tmp_path / "r"
+    argv = ["reproduce", "--scenario", "hot_cold", "--preset", "tiny", "--out", str(out)]
+    argv += ["--episodes", "60", "--trials", "5"]
+    assert main([*argv, "--eval-seed", "40"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "--eval-seed 40: the sweep's world seeds 40-44 overlap the demonstrations' seeds 0-59"
+        in err
+    )
+    assert "e.g. 60" in err and len(err.strip().splitlines()) == 1
+    assert main([*argv, "--eval-seed", "-1"]) == 2
+    assert "--eval-seed must be at least 0, got -1" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything is recorded
+    PipelineConfig("hot_cold", tmp_path, episodes=60, trials=5, eval_seed=60)  # adjacent: fine
+    PipelineConfig("hot_cold", tmp_path, seed=100, episodes=60, trials=5, eval_seed=95)
 
 
 def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_path, capsys):
