@@ -24,7 +24,9 @@ PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # studio.eval.prot
 CASES = (*PAPER_CASES, "hot_cold_seen")  # + the diagnostic: hot/cold in the training layouts
 LIGHTINGS = ("normal", "dim")
 HELD_OUT_SEED = 1000  # studio.eval.protocol's: collection counts from 0, evaluation from here
-HELD = f"default {HELD_OUT_SEED}: held out from the demonstrations' seeds, which count from 0"
+HELD_OUT_HELP = (
+    f"default {HELD_OUT_SEED}: held out from the demonstrations' seeds, which count from 0"
+)
 
 
 def register(sub: Any) -> None:
@@ -41,7 +43,10 @@ def register(sub: Any) -> None:
     p.add_argument("--filter", default="on", choices=("on", "off"), help="the CBF-QP filter")
     p.add_argument("--trials", type=int, default=None, help="N (default: the paper's 50 / 20)")
     p.add_argument(
-        "--seed", type=int, default=HELD_OUT_SEED, help=f"world seed of the first trial ({HELD})"
+        "--seed",
+        type=int,
+        default=HELD_OUT_SEED,
+        help=f"world seed of the first trial ({HELD_OUT_HELP})",
     )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument(
@@ -72,7 +77,7 @@ def register(sub: Any) -> None:
         "--seed",
         type=int,
         default=HELD_OUT_SEED,
-        help=f"world seed of trial 0 of every cell ({HELD})",
+        help=f"world seed of trial 0 of every cell ({HELD_OUT_HELP})",
     )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument("--oracle", action="store_true", help="add the scripted expert's ceiling row")
@@ -124,7 +129,7 @@ def register(sub: Any) -> None:
         "--eval-seed",
         type=int,
         default=HELD_OUT_SEED,
-        help=f"world seed of the sweep's first trial ({HELD}; must miss the demonstrations')",
+        help=f"world seed of the sweep's first trial ({HELD_OUT_HELP}; must miss theirs)",
     )
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"

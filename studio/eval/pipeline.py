@@ -33,25 +33,37 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, int, int, str], None]
 
 # Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one), as the
-# runs in docs/results.md do. Buried: the thermal bloom moves the keypoints by ~0.03 of the view
-# over the whole area the target is drawn from; Fourier features of the coordinates let the
-# head read that in the preset's 1500 steps (docs/training.md, "Buried"). Scenario III: without
-# them an rgb run's first proposal does not depend on its RGB view at all (`safenight
-# view-reliance`: blanking it moves the proposal < 0.1 mm; single box 10/20, chance), with them
-# it reads it (single box 20/20; docs/training.md, "Do the policies read their cameras?").
+# runs in docs/results.md and the reports beside it do. Buried: the thermal bloom moves the
+# keypoints by ~0.03 of the view over the whole area the target is drawn from; Fourier features
+# of the coordinates let the head read that in the preset's 1500 steps (docs/training.md,
+# "Buried"). Scenario III: without them an rgb run's first proposal does not depend on its RGB
+# view at all (`safenight view-reliance`: blanking it moves the proposal < 0.1 mm; single box
+# 10/20, chance), with them it reads it (single box 20/20; docs/training.md, "Do the policies
+# read their cameras?"). Hot/cold: with them and cross-view keypoints every run with a thermal
+# view read it (rgbt seeds 0-2 and rgbtd, 4 of 4; without the features 2 of 6), and the choice
+# beside the unseen distractor rose from 74/110 to 99/103 (docs/results_hot_cold_fourier.md;
+# this command's own sweep of it: docs/results_hot_cold_reproduce.md).
 KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {
     "buried": {"keypoint_fourier": 6},
     "mirror": {"keypoint_fourier": 6},
+    "hot_cold": {"keypoint_fourier": 6, "keypoint_cross_view": True},
 }
 
 
-def scenario_model(scenario: str, preset_name: str) -> dict[str, Any]:
-    """The model fields `safenight reproduce` sets for `scenario` on top of the preset's."""
+def scenario_model(scenario: str, preset_name: str, variant: str = "rgbtd") -> dict[str, Any]:
+    """The model fields `safenight reproduce` sets for `scenario` on top of the preset's.
+
+    Cross-view keypoints mix the keypoints of several views; an rgb run has one view and trains
+    without them, as the measured rgb runs did.
+    """
     from policy.config import PRESETS
 
     if PRESETS[preset_name].model.backbone != "keypoints":
         return {}
-    return dict(KEYPOINT_SCENARIO_MODEL.get(scenario, {}))
+    fields = dict(KEYPOINT_SCENARIO_MODEL.get(scenario, {}))
+    if variant == "rgb":
+        fields.pop("keypoint_cross_view", None)
+    return fields
 
 
 @dataclass(frozen=True)
@@ -164,7 +176,7 @@ def train_variants(cfg: PipelineConfig, progress: Progress) -> list[Path]:
     sources: dict[tuple[int, int], Any] = {}
     for v in cfg.variants:
         overrides = {"steps": cfg.steps} if cfg.steps else {}
-        model = {"variant": v, **scenario_model(cfg.scenario, cfg.preset)}
+        model = {"variant": v, **scenario_model(cfg.scenario, cfg.preset, v)}
         config = preset(cfg.preset, model=model, **overrides)
         key = (config.model.horizon, config.model.image_size)
         if key not in sources:  # the four variants share one source: views decoded once

@@ -266,7 +266,7 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
     trials = read_trials(tmp_path / "report" / TRIALS_FILE)
-    assert {r["seed"] for r in trials} == {1000}  # held out from the demonstration's seed 0
+    assert {r["seed"] for r in trials.values()} == {1000}  # held out from the demonstration's seed 0
 
 
 def test_reproduce_refuses_evaluation_seeds_that_are_demonstration_seeds(tmp_path, capsys):
@@ -312,13 +312,17 @@ def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_pat
     assert not bad.exists()
 
 
-def test_reproduce_trains_buried_and_mirror_with_keypoint_fourier_features_on_the_cpu_preset():
+def test_reproduce_trains_every_scenario_with_keypoint_fourier_features_on_the_cpu_preset():
     from policy.config import preset
     from studio.eval.pipeline import scenario_model
 
     assert scenario_model("buried", "cpu") == scenario_model("mirror", "cpu")
     assert scenario_model("mirror", "cpu") == {"keypoint_fourier": 6}
-    assert scenario_model("hot_cold", "cpu") == {}
+    hot_cold = {"keypoint_fourier": 6, "keypoint_cross_view": True}
+    assert scenario_model("hot_cold", "cpu", "rgbt") == hot_cold
+    assert scenario_model("hot_cold", "cpu", "rgb") == {"keypoint_fourier": 6}  # one view
+    model = preset("cpu", model={"variant": "rgbd", **scenario_model("hot_cold", "cpu", "rgbd")})
+    assert model.model.keypoint_cross_view and model.model.keypoint_fourier == 6
     assert scenario_model("buried", "tiny") == {}  # no keypoints backbone: nothing to change
     model = preset("cpu", model={"variant": "rgbt", **scenario_model("buried", "cpu")}).model
     assert model.keypoint_fourier == 6 and model.backbone == "keypoints"
