@@ -266,7 +266,7 @@ def test_reproduce_runs_collect_train_sweep_and_report_end_to_end(tmp_path, caps
     assert len(list((tmp_path / "data" / "mirror").glob("*.mcap"))) == 1
     assert len((tmp_path / "report" / TRIALS_FILE).read_text().splitlines()) == 8
     trials = read_trials(tmp_path / "report" / TRIALS_FILE)
-    assert {r["seed"] for r in trials.values()} == {1000}  # held out from the demonstration's seed 0
+    assert {r["seed"] for r in trials.values()} == {1000}  # held out from demonstration seed 0
 
 
 def test_reproduce_refuses_evaluation_seeds_that_are_demonstration_seeds(tmp_path, capsys):
