@@ -25,7 +25,10 @@ Then the Replay tab's side-by-side rollouts (mirror, seed 0, A filter on, B off;
 trained one step on the synthetic source: the time does not depend on what it learned), run
 on the studio's replay code with the 3D view on "replay" (`replay_s`: the bench holds, as it
 does in use) and once with the view left on "live" (`replay_s_bench_running`: the bench keeps
-stepping and rendering beside the rollouts, as every replay did before the bench held).
+stepping and rendering beside the rollouts, as every replay did before the bench held). Then
+twice more with a page open (the first client's flags), as a user watches it:
+`replay_s_browser` on the Replay tab's torch threads (`TORCH_THREADS`) and
+`replay_s_browser_torch_threads_2` on two, torch's default on two cores.
 Targets (the issue): pane_fps >= 15 with rtf >= 1.0 on a 2-core machine.
 """
 
@@ -158,6 +161,13 @@ def _bench_studio(*, quick: bool) -> dict[str, Any]:
                     moving.set()
                     mover.join(timeout=5)
             replay = _replay_s(app)
+            with (
+                tempfile.TemporaryDirectory(prefix="bench-chromium-replay-") as profile,
+                sync_playwright() as pw,
+            ):
+                page = _open(pw, profile, ARGS, port, received)
+                replay.update(_replay_s_browser(app))
+                page.context.close()
         finally:
             app.state.stop.set()
             serving.join(timeout=60)
@@ -179,27 +189,50 @@ def _replay_s(app: Any) -> dict[str, float]:
     from policy.config import preset
     from policy.data import SyntheticEpisodes
     from policy.train import train
-    from studio.sim.scene import WorldConfig
 
     cfg = preset("tiny", steps=1, log_every=1, checkpoint_every=1)
     train(
         cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), app.data.runs / "bench", device="cpu"
     )
-    runs, filters = {"A": "bench", "B": "bench"}, {"A": True, "B": False}
-    world = WorldConfig("mirror", seed=0)
 
     def once(view: str) -> float:
         app._set_view(view)
         time.sleep(0.5)  # the physics thread sees the view within a poll
-        t0 = time.perf_counter()
-        app.replay._run(world, runs, filters)
-        return round(time.perf_counter() - t0, 2)
+        return _one_replay_s(app)
 
     once("replay")  # warm-up: torch's first forward passes, the rigs' GL contexts
     running = once("live")
     held = once("replay")
     app._set_view("live")
     return {"replay_s": held, "replay_s_bench_running": running}
+
+
+def _one_replay_s(app: Any) -> float:
+    """Wall seconds of the replay tab's side-by-side run: mirror, seed 0, A filter on, B off."""
+    from studio.sim.scene import WorldConfig
+
+    t0 = time.perf_counter()
+    app.replay._run(
+        WorldConfig("mirror", seed=0), {"A": "bench", "B": "bench"}, {"A": True, "B": False}
+    )
+    return round(time.perf_counter() - t0, 2)
+
+
+def _replay_s_browser(app: Any) -> dict[str, float]:
+    """The held replay of `_replay_s` (its run, warm) with a page open: on the Replay tab's
+    torch threads, and on two."""
+    chosen = app.replay.torch_threads
+    app._set_view("replay")
+    time.sleep(0.5)
+    out = {}
+    try:
+        for key, threads in (("replay_s_browser", chosen), ("replay_s_browser_torch_threads_2", 2)):
+            app.replay.torch_threads = threads
+            out[key] = _one_replay_s(app)
+    finally:
+        app.replay.torch_threads = chosen
+        app._set_view("live")
+    return out
 
 
 def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]) -> Any:

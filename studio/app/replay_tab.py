@@ -6,6 +6,12 @@ per side (`replay_view.py`): proposed vs executed EE motion (orange / green arro
 spheres coloured by h, the binding constraints lit up; under the scrubber, an intervention
 timeline (||dq_safe - dq_nominal|| per tick). Rollouts are recorded to DATA/replays with the
 `/safety/filter` topic (the Dataset tab's "replays" folder, and Foxglove).
+
+The policy runs on `TORCH_THREADS` torch threads. With a page open on the same two cores
+(Chromium drawing the 3D view in software), torch's default two-thread pool spent its time
+waiting for a core it did not get: a side-by-side mirror replay took 64.2 s at two threads and
+8.2 s at one (`safenight bench studio`: `replay_s_browser_torch_threads_2` vs
+`replay_s_browser`; with no page open, 6.4-7.3 s at either).
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ log = logging.getLogger(__name__)
 NONE = "(none)"
 PANE_KEYS = ("replay_A", "replay_B")  # on the pane stream: RGB | thermal of each side
 OFFSETS_M = {"A": (0.0, -0.9, 0.0), "B": (0.0, 0.9, 0.0)}
+TORCH_THREADS = 1
 
 
 class ReplayTab:
@@ -51,6 +58,7 @@ class ReplayTab:
         self.on_view: Callable[[], None] = lambda: None
         self.worker = Worker("replay", state)
         self.sides: dict[str, ReplaySide] = {}
+        self.torch_threads = TORCH_THREADS
         self._visible = False
         self._cancel = threading.Event()
         self._progress = (0, 1)
@@ -139,8 +147,12 @@ class ReplayTab:
 
     # ---- worker ------------------------------------------------------------------------------
     def _run(self, cfg: WorldConfig, runs: dict[str, str], filters: dict[str, bool]) -> None:
-        from policy.inference import Policy  # torch: deferred to the first replay
+        import torch  # deferred to the first replay
+
+        from policy.inference import Policy
         from studio.eval.rollout import Rollout
+
+        torch.set_num_threads(self.torch_threads)  # the process's torch: only replays use it
 
         for side in self.sides.values():
             side.remove()
