@@ -31,7 +31,8 @@ def _convert(cache: str, src: str, start: object, results: object) -> None:
     start.wait()  # type: ignore[attr-defined]
     try:
         parts = visual_parts(Path(src))
-        results.put(([(str(p.path), p.rgba) for p in parts], len(converted)))  # type: ignore[attr-defined]
+        conversions = sum(m.startswith("converting ") for m in converted)
+        results.put(([(str(p.path), p.rgba) for p in parts], conversions))  # type: ignore[attr-defined]
     except Exception as e:  # noqa: BLE001 - the failure is what this test reports
         results.put(f"{type(e).__name__}: {e}")  # type: ignore[attr-defined]
 
