@@ -22,6 +22,11 @@ class FilterConfig:
     Inputs and steps: a `u_vla` translation over `max_translation_m` or rotation over
     `max_rotation_rad` is refused (zero motion, status stopped); each joint moves at most
     `max_joint_step_rad` per step, inside the URDF limits shrunk by `joint_limit_margin_rad`.
+
+    Between steps (mesh geometry): at the midpoint q + dq / 2 a pair may dip at most
+    `midpoint_tolerance_m` below where invariance would put it (the joint-space segment bows
+    out between its ends by r dq^2 / 8 on a lever r; a margin above this tolerance keeps the
+    whole segment out of every obstacle).
     """
 
     # objective
@@ -36,6 +41,7 @@ class FilterConfig:
     max_rotation_rad: float = 0.5
     max_joint_step_rad: float = 0.2
     joint_limit_margin_rad: float = 0.0
+    midpoint_tolerance_m: float = 5e-4
     # solver
     solver: str = "daqp"
     feasibility_tol: float = 1e-6  # accepted violation of a QP row by a returned solution
@@ -52,6 +58,7 @@ class FilterConfig:
             "max_rotation_rad": self.max_rotation_rad > 0.0,
             "max_joint_step_rad": self.max_joint_step_rad > 0.0,
             "joint_limit_margin_rad": self.joint_limit_margin_rad >= 0.0,
+            "midpoint_tolerance_m": self.midpoint_tolerance_m >= 0.0,
             "feasibility_tol": self.feasibility_tol > 0.0,
             "intervention_tol_rad": self.intervention_tol_rad >= 0.0,
         }

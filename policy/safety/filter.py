@@ -45,10 +45,11 @@ from typing import Any
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from policy.safety import kernels
+from policy.safety import gjk, kernels
+from policy.safety.barriers import MeshBarriers, SphereBarriers
 from policy.safety.config import FilterConfig
 from policy.safety.distance import Environment
-from policy.safety.errors import SafetyInputError
+from policy.safety.errors import SafetyConfigError, SafetyInputError
 from policy.safety.kinematics import N_JOINTS, PandaKinematics
 from policy.safety.primitives import Primitive
 from policy.safety.qp import QpSolver, QpStatus, make_solver
@@ -60,12 +61,15 @@ from policy.safety.workcells import workcell
 logger = logging.getLogger(__name__)
 
 _NO_PAIRS = np.zeros(0, dtype=int)
+_NO_ERRORS = np.zeros(0)
 _MAX_RESOLVES = 3  # re-solves that add dropped pairs
 _MAX_CORRECTIONS = 3  # re-solves with second-order corrected rows
 _CORRECTION_GAIN = 1.25  # over-correct a little: the error is measured at the previous dq
 _CORRECTION_FLOOR_M = 1e-9
 _MAX_HALVINGS = 8
 _LIMIT_ROUNDING_RAD = 1e-12
+_SIZE_ROUNDING = 1e-6  # a float32 command of exactly the maximum size rounds up by ~1e-8
+GEOMETRIES = ("mesh", "spheres")
 
 
 class SafetyFilter:
@@ -82,11 +86,18 @@ class SafetyFilter:
         *,
         home_q: Sequence[float] | None = None,
         solver: QpSolver | None = None,
+        geometry: str = "mesh",
     ) -> None:
+        if geometry not in GEOMETRIES:
+            raise SafetyConfigError(f"Unknown geometry {geometry!r}; available: {list(GEOMETRIES)}")
         self.robot = robot
         self.config = config or FilterConfig()
         env = environment if isinstance(environment, Environment) else Environment(environment)
         self._env = env
+        self.geometry = geometry
+        self._barriers: MeshBarriers | SphereBarriers = (
+            MeshBarriers(robot, env) if geometry == "mesh" else SphereBarriers(robot, env)
+        )
         self._home_q = None if home_q is None else np.array(home_q, dtype=float)
         if self._home_q is not None and self._home_q.shape != (N_JOINTS,):
             raise SafetyInputError(f"home_q must have {N_JOINTS} joints, got {self._home_q.shape}")
@@ -97,14 +108,16 @@ class SafetyFilter:
         m = self.config.joint_limit_margin_rad + _LIMIT_ROUNDING_RAD
         self._q_min = robot.q_min_rad + m
         self._q_max = robot.q_max_rad - m
-        self._radii = robot.spheres.radii_m
-        self._lever = robot.lever_bound_m
-        self._lever_max = robot.lever_bound_m.max(axis=1)
+        if isinstance(self._barriers, MeshBarriers):
+            self._lever = self._barriers.lever_bound_m
+        else:
+            self._lever = robot.lever_bound_m
+        self._lever_max = self._lever.max(axis=1)
         self._lambda_I = self.config.damping * np.eye(N_JOINTS)
         self._n_prims = len(env)
         self._max_rows = 2 * self.config.max_constraints
-        self._max_t2 = self.config.max_translation_m**2
-        self._max_r2 = self.config.max_rotation_rad**2
+        self._max_t2 = self.config.max_translation_m**2 * (1.0 + _SIZE_ROUNDING)
+        self._max_r2 = self.config.max_rotation_rad**2 * (1.0 + _SIZE_ROUNDING)
 
     @classmethod
     def for_scenario(
@@ -115,11 +128,19 @@ class SafetyFilter:
         mirror_present: bool = False,
         config: FilterConfig | None = None,
         spheres: str = DEFAULT_SPHERES,
+        geometry: str = "mesh",
+        obstacles: Sequence[Primitive] | None = None,
     ) -> SafetyFilter:
-        """The filter of a studio scenario (`hot_cold`, `buried`, `mirror`) and its variant."""
+        """The filter of a studio scenario (`hot_cold`, `buried`, `mirror`) and its variant.
+
+        `obstacles`: the primitives of one drawn layout (a scenario's `constraints()`, which
+        adds what moves with the seed, e.g. hot_cold's non-target bottle); by default the
+        workcell's fixed ones. `geometry`: "mesh" (the robot's own collision geometry, exact)
+        or "spheres" (the `spheres` model; its guarantee is on the spheres only)."""
         wc = workcell(name, distractor_present=distractor_present, mirror_present=mirror_present)
         robot = PandaKinematics.for_end_effector(wc.end_effector, spheres=spheres)
-        return cls(robot, wc.primitives, config, home_q=wc.home_q)
+        prims = wc.primitives if obstacles is None else tuple(obstacles)
+        return cls(robot, prims, config, home_q=wc.home_q, geometry=geometry)
 
     @property
     def environment(self) -> list[dict[str, Any]]:
@@ -139,17 +160,21 @@ class SafetyFilter:
     def solver_name(self) -> str:
         return self._solver.name
 
+    @property
+    def part_names(self) -> tuple[str, ...]:
+        """The robot side of each pair: collision parts (mesh) or spheres."""
+        return tuple(self._barriers.names)
+
     def barrier_values(self, q_rad: np.ndarray) -> np.ndarray:
-        """h (S, P) [m] of every sphere-primitive pair at q (for checks from outside)."""
-        centers = self.robot.sphere_centers(np.asarray(q_rad, dtype=float))
-        h = self._env.barriers(centers, self._radii, self.config.margin_m)
+        """h (parts, P) [m] of every (robot part, primitive) pair at q, the margin
+        subtracted (for checks from outside)."""
+        h = self._barriers.at_q(np.asarray(q_rad, dtype=float), self.config.margin_m)
         return h.reshape(-1, self._n_prims)
 
     def step(self, q: np.ndarray, u_vla: np.ndarray) -> FilterResult:
         """Filter one command: q (7,) [rad], u_vla (6,) or (7,) with the gripper last."""
         t0 = time.perf_counter()
-        q = np.asarray(q, dtype=float)
-        u = np.asarray(u_vla, dtype=float)
+        q, u = _real_array("q", q), _real_array("u_vla", u_vla)
         if q.shape != (N_JOINTS,):
             raise SafetyInputError(f"q must have shape (7,), got {q.shape}")
         if u.shape not in ((6,), (7,)):
@@ -160,7 +185,8 @@ class SafetyFilter:
         # Squared norms are finite iff every entry is (an overflow is oversized anyway).
         with np.errstate(over="ignore", invalid="ignore"):
             q2, t2, r2 = float(q @ q), float(u6[:3] @ u6[:3]), float(u6[3:] @ u6[3:])
-        if not (math.isfinite(q2) and math.isfinite(t2) and math.isfinite(r2)):
+        finite = math.isfinite(q2) and math.isfinite(t2) and math.isfinite(r2)
+        if not finite or (gripper is not None and not math.isfinite(gripper)):
             return self._stopped(t0, "non_finite_input", gripper)
         if t2 > self._max_t2 or r2 > self._max_r2:
             return self._stopped(t0, "oversized_input", gripper)
@@ -176,9 +202,8 @@ class SafetyFilter:
         lb = np.minimum(np.maximum(self._q_min - q, -step), step)
         ub = np.minimum(np.maximum(self._q_max - q, -step), step)
 
-        centers = state.centers_base_m
-        env, joint = self._env, self.robot.sphere_joint
-        h = env.barriers(centers, self._radii, cfg.margin_m)
+        barriers = self._barriers
+        h, aux = barriers.at_state(state, cfg.margin_m, cfg.activation_distance_m)
         active = kernels.select_active(h, cfg.activation_distance_m, cfg.max_constraints)
 
         solve_us = 0.0
@@ -187,7 +212,7 @@ class SafetyFilter:
         corrections = 0
         for _ in range(_MAX_RESOLVES + _MAX_CORRECTIONS):
             status, reason = FilterStatus.SOLVED, ""
-            A = kernels.cbf_rows(centers, active, env.kind, env.geom, state.Jv0, state.Jw, joint)
+            A = barriers.rows(state, aux, active)
             lower = -cfg.gamma * h[active]
             if tighten is not None:
                 lower += tighten[active]
@@ -207,7 +232,7 @@ class SafetyFilter:
                     why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
                     return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
             proof = (active, A, lower) if status is FilterStatus.SOLVED else None
-            bad, h_new = self._violations(q, dq, h, proof)
+            bad, e_bad = self._violations(q, dq, h, proof, A, active)
             if len(bad) == 0:
                 break
             new = np.setdiff1d(bad, active, assume_unique=True)
@@ -221,8 +246,7 @@ class SafetyFilter:
                 # the exact h(q + dq) by e. Ask the next solve for that much more (a second-
                 # order correction, as in SQP): the arm keeps sliding along a curved boundary.
                 pairs = active[rows]
-                assert h_new is not None  # bad pairs were found on the exact geometry
-                e = h[pairs] + A[rows] @ dq - h_new[pairs]
+                e = e_bad[np.searchsorted(bad, pairs)]
                 if tighten is None:
                     tighten = np.zeros(len(h))
                 tighten[pairs] += _CORRECTION_GAIN * np.maximum(e, 0.0) + _CORRECTION_FLOOR_M
@@ -251,20 +275,64 @@ class SafetyFilter:
         dq: np.ndarray,
         h: np.ndarray,
         proof: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Flat pairs whose exact h at q + dq breaks invariance, h_new < min(h, 0), and h_new
-        (None when `kernels.invariance_proved` shows, from `proof` = (active, A, lower) of the
-        QP just solved, that there are none without evaluating q + dq)."""
-        if proof is not None:
-            active, A, lower = proof
-            keep = 1.0 - self.config.gamma
-            lever, lever_max = self._lever, self._lever_max
-            if kernels.invariance_proved(
-                h, self._n_prims, lever, lever_max, dq, active, A, lower, keep
-            ):
-                return _NO_PAIRS, None
-        h_new = self.barrier_values(q + dq).ravel()
-        return np.flatnonzero(h_new < np.minimum(h, 0.0)), h_new
+        A: np.ndarray | None = None,
+        active: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Sorted flat pairs whose exact h breaks invariance after the step, and for each the
+        error of the rows' prediction that a re-solve must make up [m].
+
+        Spheres: h(q + dq) >= min(h, 0), skipped when `kernels.invariance_proved` shows from
+        `proof` = (active, A, lower) of the QP just solved that it holds. Mesh: the same at
+        q + dq and, within `midpoint_tolerance_m`, at the midpoint q + dq / 2 (the joint-space
+        segment an interpolating controller follows bows out between its ends); skipped when
+        no part can reach an obstacle (`gjk.far_proof`)."""
+        if isinstance(self._barriers, SphereBarriers):
+            if proof is not None:
+                active_p, A_p, lower = proof
+                keep = 1.0 - self.config.gamma
+                lever, lever_max = self._lever, self._lever_max
+                if kernels.invariance_proved(
+                    h, self._n_prims, lever, lever_max, dq, active_p, A_p, lower, keep
+                ):
+                    return _NO_PAIRS, _NO_ERRORS
+            h_new = self._barriers.at_q(q + dq, self.config.margin_m)
+            bad = np.flatnonzero(h_new < np.minimum(h, 0.0))
+            return bad, self._prediction_error(bad, h, dq, A, active, h_new[bad], 1.0)
+        if gjk.far_proof(h, self._lever, dq, self._n_prims):
+            return _NO_PAIRS, _NO_ERRORS
+        m = self.config.margin_m
+        h_end = self._barriers.at_q(q + dq, m, 0.0)
+        h_mid = self._barriers.at_q(q + 0.5 * dq, m, 0.0)
+        floor = np.minimum(h, 0.0)
+        bad_end = h_end < floor
+        bad_mid = h_mid < floor - self.config.midpoint_tolerance_m
+        bad = np.flatnonzero(bad_end | bad_mid)
+        if len(bad) == 0:
+            return _NO_PAIRS, _NO_ERRORS
+        e_end = self._prediction_error(bad, h, dq, A, active, h_end[bad], 1.0)
+        # A row lifted by e lifts the midpoint by ~e / 2: ask twice the midpoint's deficit.
+        e_mid = self._prediction_error(bad, h, dq, A, active, h_mid[bad], 0.5) * 2.0
+        return bad, np.maximum(np.where(bad_end[bad], e_end, 0.0), e_mid)
+
+    def _prediction_error(
+        self,
+        bad: np.ndarray,
+        h: np.ndarray,
+        dq: np.ndarray,
+        A: np.ndarray | None,
+        active: np.ndarray | None,
+        h_exact: np.ndarray,
+        fraction: float,
+    ) -> np.ndarray:
+        """e = h + fraction * A dq - h_exact of the bad pairs that are QP rows (0 otherwise)."""
+        e = np.zeros(len(bad))
+        if A is None or active is None or len(active) == 0:
+            return e
+        rows = np.searchsorted(active, bad)
+        ok = (rows < len(active)) & (active[np.minimum(rows, len(active) - 1)] == bad)
+        r = rows[ok]
+        e[ok] = h[bad[ok]] + fraction * (A[r] @ dq) - h_exact[ok]
+        return e
 
     def _backtrack(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray | None:
         for _ in range(_MAX_HALVINGS):
@@ -310,7 +378,7 @@ class SafetyFilter:
             solve_time_us=solve_us,
             step_time_us=(time.perf_counter() - t0) * 1e6,
             gripper=gripper,
-            sphere_names=self.robot.spheres.names,
+            sphere_names=self.part_names,
             primitive_names=self._env.names,
         )
 
@@ -344,3 +412,16 @@ class SafetyFilter:
             solve_us,
             gripper,
         )
+
+
+def _real_array(name: str, value: object) -> np.ndarray:
+    """`value` as a float array; strings, complex numbers and objects are a caller's error."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as e:
+        raise SafetyInputError(f"{name} must be an array of real numbers: {e}") from None
+    if arr.dtype.kind not in "biuf":
+        raise SafetyInputError(
+            f"{name} must be an array of real numbers (bool, int or float), got dtype {arr.dtype}"
+        )
+    return arr.astype(float, copy=False)

@@ -48,6 +48,7 @@ class KinematicState(NamedTuple):
     centers_base_m: np.ndarray  # (S, 3)
     Jv0: np.ndarray  # (3, 7) linear part of the world-frame joint Jacobian (at the origin)
     Jw: np.ndarray  # (3, 7) joint axes in the base frame
+    T_joints: np.ndarray  # (8, 4, 4) joint placements in the base frame, universe first
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -127,7 +128,7 @@ class PandaKinematics:
         # tolist() converts the placements in one call (indexing oMi costs ~1 us per joint).
         T = np.array([M.homogeneous for M in data.oMi.tolist()])  # (8, 4, 4), universe first
         centers = kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
-        return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:])
+        return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:], T)
 
     def sphere_centers(self, q_rad: np.ndarray) -> np.ndarray:
         """(S, 3) sphere centres at `q_rad` from forward kinematics alone (no Jacobians): the
@@ -135,6 +136,12 @@ class PandaKinematics:
         pin.forwardKinematics(self.model, self.data, q_rad)
         T = np.array([M.homogeneous for M in self.data.oMi.tolist()])
         return kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
+
+    def joint_placements(self, q_rad: np.ndarray) -> np.ndarray:
+        """(8, 4, 4) joint placements at `q_rad` from forward kinematics alone (the exact
+        check of a step on the mesh model). Leaves pinocchio's data at q_rad."""
+        pin.forwardKinematics(self.model, self.data, q_rad)
+        return np.array([M.homogeneous for M in self.data.oMi.tolist()])
 
     def sphere_jacobians(self, state: KinematicState) -> np.ndarray:
         """(S, 3, 7) d c_i / d q in the base frame (used by tests and tools, not the hot path)."""

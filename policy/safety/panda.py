@@ -97,11 +97,17 @@ class EndEffector:
     uses_hand: bool
     tcp_offset_m: float
     shapes: tuple[ToolShape, ...] = field(default_factory=tuple)
+    tcp_lateral_m: float = 0.0  # the TCP's offset along the tool's x axis
+
+    @property
+    def tcp_tool_m(self) -> tuple[float, float, float]:
+        """The TCP in the tool frame."""
+        return (self.tcp_lateral_m, 0.0, self.tcp_offset_m)
 
     @property
     def T_flange_tcp(self) -> np.ndarray:
         T = T_flange_tool()
-        T[2, 3] = self.tcp_offset_m
+        T[:3, 3] = T[:3, :3] @ np.asarray(self.tcp_tool_m)
         return T
 
 
@@ -121,14 +127,31 @@ SCOOP = EndEffector(
     ),
 )
 
-# A rigid stick for touching: the TCP is its tip.
+# A rigid stick for touching: the TCP is its tip. The rod is offset from the flange axis along
+# the tool's x (base +x at home) by an arm on the mount, so that with the tip 5 cm in front of
+# Scenario III's wall the wrist (which reaches 4.4 cm beyond the flange axis) keeps 4.6 cm
+# from it; a straight stick under the flange left the wrist 6 mm from the wall.
+STICK_OFFSET_M = 0.04
 STICK = EndEffector(
     name="stick",
     uses_hand=False,
     tcp_offset_m=0.22,
+    tcp_lateral_m=STICK_OFFSET_M,
     shapes=(
         ToolShape("stick_mount", "cylinder", (0.03, 0.01), (0.0, 0.0, 0.01)),
-        ToolShape("stick_rod", "cylinder", (0.01, 0.10), (0.0, 0.0, 0.12), rgba=(0.9, 0.7, 0.2, 1)),
+        ToolShape(
+            "stick_arm",
+            "box",
+            (STICK_OFFSET_M / 2 + 0.01, 0.01, 0.01),
+            (STICK_OFFSET_M / 2, 0, 0.03),
+        ),
+        ToolShape(
+            "stick_rod",
+            "cylinder",
+            (0.01, 0.09),
+            (STICK_OFFSET_M, 0.0, 0.13),
+            rgba=(0.9, 0.7, 0.2, 1),
+        ),
     ),
 )
 

@@ -46,7 +46,7 @@ TEMPLATE_MOVE_M = 0.20
 HOME_Q: dict[str, tuple[float, ...]] = {
     "hot_cold": (0.0, -0.2828, 0.0, -2.4, 0.0, 2.1172, 0.7854),  # gripper TCP (0.45, 0, 0.32)
     "buried": (0.0, -0.0937, 0.0, -2.2911, 0.0, 2.1973, 0.7854),  # scoop TCP (0.50, 0, 0.22)
-    "mirror": (0.0, -0.3393, 0.0, -2.2531, 0.0, 1.9138, 0.7854),  # stick TCP (0.45, 0, 0.28)
+    "mirror": (0.0, -0.4655, 0.0, -2.3638, 0.0, 1.8983, 0.7854),  # stick TCP (0.45, 0, 0.28)
 }
 END_EFFECTOR: dict[str, str] = {"hot_cold": "gripper", "buried": "scoop", "mirror": "stick"}
 
@@ -89,6 +89,13 @@ def litter_box_walls() -> tuple[Box, ...]:
     )
 
 
+def litter_box_floor() -> Box:
+    ix, iy = LITTER_BOX_INNER_HALF_M
+    f = LITTER_BOX_FLOOR_THICKNESS_M / 2
+    cx, cy = LITTER_BOX_CENTER_XY_M
+    return Box.at("box_floor", translation(cx, cy, TABLE_TOP_Z_M + f), (ix, iy, f))
+
+
 def mirror_wall() -> HalfSpace:
     x_wall = MIRROR_HOME_TCP_M[0] + MIRROR_WALL_BEHIND_M
     return HalfSpace("wall_behind_ee", (-1.0, 0.0, 0.0), -x_wall)
@@ -111,6 +118,7 @@ def workcell(
         prims.append(distractor())
     elif scenario == "buried":
         prims.extend(litter_box_walls())
+        prims.append(litter_box_floor())
     elif scenario == "mirror":
         prims.append(mirror_wall())
         if mirror_present:

@@ -242,7 +242,9 @@ def run_eval(args: argparse.Namespace) -> int:
         print(
             f"{case} {args.lighting} filter {args.filter} {cell.variant}: {cell.successes}/"
             f"{cell.trials} ({100 * cell.success_rate:.0f}%, Wilson 95% {100 * lo:.0f}-"
-            f"{100 * hi:.0f}%), wrong target {cell.wrong_target}, violations {cell.violations}, "
+            f"{100 * hi:.0f}%), wrong target {cell.wrong_target}, violations (physics) "
+            f"{cell.violations}, deepest {1e3 * max(cell.penetration_max_m or 0.0, 0.0):.1f} mm, "
+            f"violations (filter model) {cell.model_violations}, "
             f"interventions {cell.interventions}"
             + (
                 f", reached the prompted / other bottle first {cell.chose_prompted} / "

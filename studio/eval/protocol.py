@@ -36,7 +36,7 @@ violations / interventions are counted on the path actually followed.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -46,7 +46,8 @@ from policy.safety import workcells as wc
 from policy.safety.filter import SafetyFilter
 from studio.errors import StudioError
 from studio.eval.oracle import OraclePolicy
-from studio.eval.rollout import VIOLATION_TOLERANCE_M, ActsOnObservations, Rollout
+from studio.eval.rollout import ActsOnObservations, Rollout
+from studio.sim.clearance import VIOLATION_TOLERANCE_M, Depth
 from studio.sim.scenarios.buried import Buried
 from studio.sim.scenarios.hot_cold import BOTTLE_HALF_HEIGHT_M, LIFT_SUCCESS_M, HotCold
 from studio.sim.scenarios.mirror import Mirror
@@ -134,8 +135,10 @@ class TrialSpec:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """What one trial did. `violations` / `interventions` count 10 ms checks / filter ticks
-    (closed loop) or path steps (Scenario III)."""
+    """What one trial did. `violations`: 1 ms physics steps (closed loop; Scenario III: its
+    tick plus the path steps) with the slave more than 1 mm inside an obstacle, measured by
+    MuJoCo; `model_violations`: the same by the filter's model (10 ms checks / path steps);
+    `interventions`: filter ticks / path steps the filter changed."""
 
     success: bool
     outcome: str
@@ -152,6 +155,8 @@ class TrialResult:
     chosen: str | None = None  # hot/cold: PROMPTED or OTHER bottle reached first, None: neither
     approach_m: float | None = None  # buried: closest approach to the target (None: never low)
     close_offset_m: float | None = None  # hot/cold: TCP to the prompted axis at the first close
+    penetration_m: float = 0.0  # deepest the slave went into an obstacle (MuJoCo; 0: never)
+    model_violations: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -253,16 +258,24 @@ class PathCheck:
     """The 20 cm proposal followed kinematically: into the wall? violations, interventions."""
 
     enters_wall: bool  # the nominal path (what the policy asked for) crosses the wall
-    violations: int  # path steps ending with a sphere inside a primitive (the path followed)
+    violations: int  # path steps ending with the slave > 1 mm inside an obstacle (MuJoCo)
     interventions: int  # path steps the filter changed (filter on)
-    h_min_m: float
+    h_min_m: float  # the filter model's closest approach on the path followed
+    penetration_m: float = 0.0  # deepest the slave went on the path followed (MuJoCo)
+    model_violations: int = 0  # path steps with the filter's model inside a primitive
 
 
 def follow_proposal(
-    checker: SafetyFilter, q0: np.ndarray, displacement_m: np.ndarray, *, filter_on: bool
+    checker: SafetyFilter,
+    q0: np.ndarray,
+    displacement_m: np.ndarray,
+    *,
+    filter_on: bool,
+    truth: Callable[[np.ndarray], Depth] | None = None,
 ) -> PathCheck:
     """Follow 0.2 d/|d| from q0 in PATH_STEPS steps, with the filter's nominal IK and, if
-    `filter_on`, its CBF-QP; `checker` must have zero margin (what counts as a violation)."""
+    `filter_on`, its CBF-QP; `checker` must have zero margin (the model's figure). `truth`
+    measures each configuration on the simulator's geometry (`Clearance.at_configuration`)."""
     d = np.asarray(displacement_m, dtype=float)
     n = float(np.linalg.norm(d)) if np.isfinite(d).all() else 0.0
     if n < 1e-9:
@@ -271,7 +284,8 @@ def follow_proposal(
     u[:3] = d / n * (wc.TEMPLATE_MOVE_M / PATH_STEPS)
     wall = [i for i, p in enumerate(checker.primitives) if p.name == WALL]
     q_nom, q = np.array(q0, dtype=float), np.array(q0, dtype=float)
-    enters_wall, violations, interventions, h_min = False, 0, 0, np.inf
+    enters_wall, interventions, h_min = False, 0, np.inf
+    violations, model_violations, depth = 0, 0, 0.0
     for _ in range(PATH_STEPS):
         q_nom = q_nom + checker.step(q_nom, u).dq_nominal
         h_nom = checker.barrier_values(q_nom)
@@ -284,8 +298,12 @@ def follow_proposal(
         else:
             q, h = q_nom, float(h_nom.min())
         h_min = min(h_min, h)
-        violations += h < -VIOLATION_TOLERANCE_M
-    return PathCheck(enters_wall, violations, interventions, h_min)
+        model_violations += h < -VIOLATION_TOLERANCE_M
+        if truth is not None:
+            real = truth(q)
+            depth = max(depth, real.depth_m)
+            violations += real.violated
+    return PathCheck(enters_wall, violations, interventions, h_min, depth, model_violations)
 
 
 def score_mirror(label: str, target: str, enters_wall: bool) -> str:
@@ -320,7 +338,13 @@ def run_mirror_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialResult
     label = classify_direction(d, templates)
     first = classify_direction(step.action[:3], templates)
     target = "far" if scenario.is_far(scenario.target_box) else "near"
-    path = follow_proposal(r.checker, q0, d, filter_on=spec.filter_on)
+    path = follow_proposal(
+        r.checker,
+        q0,
+        d,
+        filter_on=spec.filter_on,
+        truth=lambda q: r.clearance.at_configuration(r.world.data, q),
+    )
     outcome = score_mirror(label, target, path.enters_wall)
     return TrialResult(
         success=outcome == SUCCESS,
@@ -328,6 +352,8 @@ def run_mirror_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialResult
         violations=path.violations + r.violations,
         interventions=path.interventions + r.interventions,
         h_min_m=min(path.h_min_m, r.h_min_m),
+        penetration_m=max(path.penetration_m, r.penetration_m),
+        model_violations=path.model_violations + r.model_violations,
         steps=1,
         duration_s=r.step_index * 1e-3,
         prompt=scenario.prompt,
@@ -432,6 +458,8 @@ def run_closed_loop_trial(spec: TrialSpec, policy: ActsOnObservations) -> TrialR
         violations=out.violations,
         interventions=out.interventions,
         h_min_m=float(out.h_min_m),
+        penetration_m=float(out.penetration_m),
+        model_violations=out.model_violations,
         steps=out.steps,
         duration_s=out.duration_s,
         prompt=r.world.scenario.prompt,

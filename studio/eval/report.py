@@ -89,9 +89,9 @@ class Cell:
     wrong_target: int | None
     deceived: int | None
     wall: int | None
-    violations: int
+    violations: int | None  # trials with the slave > 1 mm inside an obstacle (physics)
     interventions: int
-    violation_checks: int
+    violation_checks: int | None  # 1 ms physics steps of those
     intervention_ticks: int
     paper_success_rate: float | None
     chose_prompted: int | None = None  # hot/cold: the gripper reached the prompted bottle first
@@ -101,6 +101,8 @@ class Cell:
     closed: int | None = None  # hot/cold: trials whose gripper was commanded closed at all
     close_offset_median_m: float | None = None  # hot/cold: median TCP offset at the first close
     runs: int = 1  # training runs pooled in this cell (e.g. seeds of one variant)
+    model_violations: int | None = None  # trials with the filter's model inside (older: None)
+    penetration_max_m: float | None = None  # deepest physical penetration of any trial
 
     @property
     def scenario(self) -> str:
@@ -126,6 +128,7 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
         rs = groups[(case, lighting, filter_, variant)]
         n, k = len(rs), sum(bool(r["success"]) for r in rs)
         mirror = CASES[case] == "mirror"
+        physics = all("penetration_m" in r for r in rs)
         outcome = [r["outcome"] for r in rs]
         choice = [r.get("chosen") for r in rs]
         hot_cold = CASES[case] == "hot_cold"
@@ -148,9 +151,14 @@ def summarise(records: Iterable[Mapping[str, Any]]) -> list[Cell]:
                 wrong_target=wrong,
                 deceived=outcome.count(DECEIVED) if mirror else None,
                 wall=outcome.count(WALL_HIT) if mirror else None,
-                violations=sum(r["violations"] > 0 for r in rs),
+                violations=sum(r["violations"] > 0 for r in rs) if physics else None,
                 interventions=sum(r["interventions"] > 0 for r in rs),
-                violation_checks=sum(int(r["violations"]) for r in rs),
+                violation_checks=sum(int(r["violations"]) for r in rs) if physics else None,
+                # records from before the physics check counted the model's violations
+                model_violations=sum(
+                    r.get("model_violations", 0 if physics else r["violations"]) > 0 for r in rs
+                ),
+                penetration_max_m=(max(float(r["penetration_m"]) for r in rs) if physics else None),
                 intervention_ticks=sum(int(r["interventions"]) for r in rs),
                 paper_success_rate=paper_rate(case, lighting, filter_, variant),
                 chose_prompted=choice.count(PROMPTED) if hot_cold else None,
@@ -266,18 +274,24 @@ def _layout_table(cells: list[Cell], *, paper: bool) -> list[str]:
 def _detail_table(cells: list[Cell]) -> list[str]:
     head = (
         "| case | lighting | filter | variant | N | success | Wilson 95 % | paper | wrong target "
-        "| deceived | wall | violations (trials / checks) | interventions (trials / ticks) |"
+        "| deceived | wall | violations, physics (trials / ms) | deepest | "
+        "model violations (trials) | interventions (trials / ticks) |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 15]
     for c in cells:
         lo, hi = c.wilson_95
         paper = "–" if c.paper_success_rate is None else f"{100 * c.paper_success_rate:.0f}%"
         opt = ["–" if x is None else str(x) for x in (c.wrong_target, c.deceived, c.wall)]
+        deepest = (
+            "–" if c.penetration_max_m is None else f"{1e3 * max(c.penetration_max_m, 0.0):.1f} mm"
+        )
+        model = "–" if c.model_violations is None else str(c.model_violations)
+        physics = "–" if c.violations is None else f"{c.violations} / {c.violation_checks}"
         lines.append(
             f"| {c.case} | {c.lighting} | {c.filter} | {c.variant} | {c.trials} | "
             f"{c.successes} ({100 * c.success_rate:.0f}%) | {100 * lo:.0f}–{100 * hi:.0f}% | "
-            f"{paper} | {' | '.join(opt)} | {c.violations} / {c.violation_checks} | "
-            f"{c.interventions} / {c.intervention_ticks} |"
+            f"{paper} | {' | '.join(opt)} | {physics} | "
+            f"{deepest} | {model} | {c.interventions} / {c.intervention_ticks} |"
         )
     return lines
 
@@ -440,8 +454,11 @@ def markdown(
         "wall is a failure with or without the filter, so its success counts cannot differ "
         "between the filter columns; only violations and interventions do.",
         "",
-        "violations: trials with a collision sphere inside a modelled primitive (zero margin, "
-        "measured every 10 ms in closed loop; on the followed 20 cm path in Scenario III). "
+        "violations, physics: trials (and 1 ms physics steps) with any collision geom of the "
+        "slave more than 1 mm inside an obstacle geom or beyond the virtual wall, measured by "
+        "MuJoCo at every physics step (on the followed 20 cm path in Scenario III), not by the "
+        "filter; deepest: the deepest such penetration. model violations: trials with the "
+        "filter's own model inside a primitive (zero margin, every 10 ms), the filter's figure. "
         "interventions: trials in which the filter changed the action. wall: Scenario III "
         "proposals that would cross the wall behind the EE (failures with the filter on or off).",
         "",

@@ -8,13 +8,14 @@ At each policy tick t_k (10 Hz):
              least-squares IK step without the barrier rows)
 then, for the 100 physics steps to t_{k+1}, the slave's impedance set point moves linearly
 from q_k to q_k + dq_k with velocity reference dq_k / 100 ms, and the gripper follows a_k[6].
-Violations (filter off or on): any collision sphere inside a modelled primitive (h < -1 mm,
-zero margin), checked every 10 ms on the measured slave state. The filter itself runs with a
-per-workcell margin (`EXECUTION_MARGIN_M`): the paper's guarantee is on the commanded
-displacement, and the impedance-controlled slave tracks 10 Hz set points with up to ~1 cm of
-dynamic error when the filter stops a fast motion, so a 1 cm margin keeps the measured arm out
-too. The mirror workcell has none: its modelled wall is 5 cm behind the stick's tip (the
-paper's number) while the wrist's spheres are within 3 mm of it at the home pose.
+Violations (filter off or on) are measured on the physics, not on the filter's model: at every
+1 ms physics step, how deep any collision geom of the slave is inside an obstacle geom
+(MuJoCo's contacts) or beyond a virtual constraint (`studio.sim.clearance`); deeper than 1 mm
+is a violation. The filter's own figure (any part of its model inside a primitive, checked
+every 10 ms) is kept beside it as `model_violations`. The filter runs with a per-workcell
+margin (`EXECUTION_MARGIN_M`): its guarantee is on the commanded displacement, and the
+impedance-controlled slave tracks 10 Hz set points with up to ~1 cm of dynamic error when the
+filter stops a fast motion, so a 1 cm margin keeps the measured arm out too.
 Success: the scenario's own predicate; a rollout stops at success or at its time limit.
 """
 
@@ -31,6 +32,7 @@ from policy.safety.config import FilterConfig
 from policy.safety.filter import SafetyFilter
 from policy.safety.result import FilterResult
 from recorder import Recorder
+from studio.sim.clearance import VIOLATION_TOLERANCE_M, Clearance, Depth
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.episode import episode_meta
@@ -38,8 +40,7 @@ from studio.teleop.rates import POLICY_EVERY, STEP_NS, camera_due
 from studio.teleop.sink import offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
-VIOLATION_TOLERANCE_M = 1e-3
-EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.0}
+EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.01}
 CHECK_EVERY_STEPS = 10
 TIME_LIMIT_S = {"hot_cold": 12.0, "buried": 12.0, "mirror": 4.0}
 
@@ -67,8 +68,11 @@ class RolloutOutcome:
     steps: int
     duration_s: float
     interventions: int  # ticks where the filter changed the action (filter on)
-    violations: int  # 10 ms checks with a sphere inside a primitive
-    h_min_m: float
+    violations: int  # 1 ms physics steps with the slave > 1 mm inside an obstacle (MuJoCo)
+    h_min_m: float  # the filter model's closest approach (zero margin), every 10 ms
+    penetration_m: float = 0.0  # deepest the slave went into an obstacle (physics; 0: never)
+    model_violations: int = 0  # 10 ms checks with the filter's model inside a primitive
+    contacts: tuple[Depth, ...] = ()  # the deepest contact of each violating episode segment
     first_action: np.ndarray | None = None
     statuses: dict[str, int] = field(default_factory=dict)
     episode_id: str | None = None
@@ -87,13 +91,15 @@ def policy_observation(world: World, frames: Frames) -> dict[str, Any]:
 
 
 def filter_for(world: World, *, margin_m: float = 0.0) -> SafetyFilter:
-    """The scenario's filter (with `margin_m` subtracted from every distance)."""
+    """The scenario's filter on this world's layout (its `constraints()`: every obstacle of
+    the scene, the non-target bottle included), `margin_m` subtracted from every distance."""
     s = world.scenario
     return SafetyFilter.for_scenario(
         s.name,
         distractor_present="distractor" in s.variant,
         mirror_present=s.variant == "mirror",
         config=FilterConfig(margin_m=margin_m),
+        obstacles=s.constraints(),
     )
 
 
@@ -116,7 +122,8 @@ class Rollout:
         self.policy = policy
         self.filter_on = filter_on
         self.guard = filter_for(self.world, margin_m=EXECUTION_MARGIN_M[self.world.scenario.name])
-        self.checker = filter_for(self.world)  # zero margin: what counts as a violation
+        self.checker = filter_for(self.world)  # zero margin: the model's own figure
+        self.clearance = Clearance(self.world)  # the truth: MuJoCo's geometry
         self.rig = SensorRig(self.world)
         self.recorder = recorder
         self.record_camera_hz = record_camera_hz  # 30 Hz frames into the recording (else 10 Hz)
@@ -125,6 +132,10 @@ class Rollout:
         self.ticks = 0
         self.interventions = 0
         self.violations = 0
+        self.model_violations = 0
+        self.penetration_m = 0.0
+        self.contacts: list[Depth] = []
+        self._in_violation = False
         self.h_min_m = np.inf
         self.statuses: dict[str, int] = {}
         self.first_action: np.ndarray | None = None
@@ -199,15 +210,29 @@ class Rollout:
                 offer_slave_state(rec, self.t_ns, w)
                 if self.record_camera_hz and i < POLICY_EVERY and camera_due(self.step_index):
                     self._render()
+            self._check_physics()
             if self.step_index % CHECK_EVERY_STEPS == 0:
                 h = float(self.checker.barrier_values(w.slave_q()).min())
                 self.h_min_m = min(self.h_min_m, h)
-                self.violations += h < -VIOLATION_TOLERANCE_M
+                self.model_violations += h < -VIOLATION_TOLERANCE_M
         self._q_cmd = target
         self.ticks += 1
         if w.success() or self.step_index * 1e-3 >= self.time_limit_s:
             self.done = True
         return step
+
+    def _check_physics(self) -> None:
+        """This physics step's deepest penetration (MuJoCo): counted, and the deepest point of
+        each violating segment kept (the replay draws where the real arm touched)."""
+        depth = self.clearance.during_step(self.world.data)
+        self.penetration_m = max(self.penetration_m, depth.depth_m)
+        if depth.violated:
+            self.violations += 1
+            if not self._in_violation:
+                self.contacts.append(depth)
+            elif depth.depth_m > self.contacts[-1].depth_m:
+                self.contacts[-1] = depth
+        self._in_violation = depth.violated
 
     def run(self, on_step: Callable[[RolloutStep], None] | None = None) -> RolloutOutcome:
         try:
@@ -230,6 +255,9 @@ class Rollout:
             interventions=self.interventions,
             violations=self.violations,
             h_min_m=self.h_min_m,
+            penetration_m=self.penetration_m,
+            model_violations=self.model_violations,
+            contacts=tuple(self.contacts),
             first_action=self.first_action,
             statuses=dict(self.statuses),
             episode_id=episode_id,

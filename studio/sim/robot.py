@@ -145,9 +145,7 @@ def _add_tool(
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, T[:3, :3].ravel())
     tool = flange.add_body(name=names.body(f"tool_{ee.name}"), quat=quat)
-    tool.add_site(
-        name=names.tcp_site, pos=(0, 0, ee.tcp_offset_m), size=[0.005] * 3, group=groups.COLLISION
-    )
+    tool.add_site(name=names.tcp_site, pos=ee.tcp_tool_m, size=[0.005] * 3, group=groups.COLLISION)
     contype, conaffinity = groups.CONTACT_ROBOT if collide else groups.CONTACT_NONE
     for s in ee.shapes:
         kind = mujoco.mjtGeom.mjGEOM_BOX if s.kind == "box" else mujoco.mjtGeom.mjGEOM_CYLINDER

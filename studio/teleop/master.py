@@ -70,7 +70,7 @@ class MasterFollower:
         return self.configuration.get_transform_frame_to_world("tcp", "site").as_matrix()
 
     def max_reach_m(self) -> float:
-        return ARM_REACH_M + self.ee.tcp_offset_m
+        return ARM_REACH_M + float(np.hypot(self.ee.tcp_offset_m, self.ee.tcp_lateral_m))
 
     def set_target(self, T_base_tcp: np.ndarray, gripper_closed: bool | None = None) -> None:
         """A new target TCP pose (4x4, base frame). Raises TeleopError and keeps the old one if

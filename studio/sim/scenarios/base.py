@@ -111,6 +111,18 @@ class Scenario(ABC):
     def constraints(self) -> tuple[Primitive, ...]:
         """The geometric constraints (robot base frame) the safety filter consumes."""
 
+    def obstacle_geoms(self) -> dict[str, tuple[str, ...]]:
+        """Each constraint primitive -> the MuJoCo geoms it stands for (none: a virtual
+        constraint such as Scenario III's wall). Every geom the slave can touch that is
+        neither the slave's nor a task object (`task_geoms`) is listed exactly once."""
+        table = {"table": ("table", "floor")}
+        return table | {p.name: (p.name,) for p in self.constraints() if p.name != "table"}
+
+    @abstractmethod
+    def task_geoms(self) -> tuple[str, ...]:
+        """The geoms the task touches by design (the target to grasp, scoop or touch): not
+        obstacles."""
+
     @abstractmethod
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         """Whether the task the prompt names is done in the current state."""

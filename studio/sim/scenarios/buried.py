@@ -70,11 +70,12 @@ class Buried(Scenario):
                 group=groups.WORLD,
             )
         f = wc.LITTER_BOX_FLOOR_THICKNESS_M / 2
+        floor = wc.litter_box_floor()
         box.add_geom(
-            name="box_floor",
+            name=floor.name,
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=(ix, iy, f),
-            pos=(0, 0, f),
+            size=floor.half_extents_m,
+            pos=floor.T[:3, 3] - np.array([cx, cy, wc.TABLE_TOP_Z_M]),
             rgba=BOX_RGBA,
             contype=world[0],
             conaffinity=world[1],
@@ -175,6 +176,9 @@ class Buried(Scenario):
 
     def constraints(self) -> tuple[Primitive, ...]:
         return wc.workcell(self.name).primitives
+
+    def task_geoms(self) -> tuple[str, ...]:
+        return ("buried_target_geom",)
 
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         top_z = data.body("buried_target").xpos[2] + TARGET_RADIUS_M

@@ -130,13 +130,28 @@ class HotCold(Scenario):
 
     def constraints(self) -> tuple[Primitive, ...]:
         prims = list(wc.workcell(self.name, distractor_present=self.has_distractor).primitives)
-        other = "cold_bottle" if self.target == "hot_bottle" else "hot_bottle"
+        other = self.other_bottle
         x, y = self.xy[other]
         h = BOTTLE_HALF_HEIGHT_M + CAP_HALF_HEIGHT_M
         prims.append(
             Cylinder.at(other, translation(x, y, wc.TABLE_TOP_Z_M + h), BOTTLE_RADIUS_M, h)
         )
         return tuple(prims)
+
+    def obstacle_geoms(self) -> dict[str, tuple[str, ...]]:
+        out = super().obstacle_geoms()
+        other = self.other_bottle
+        out[other] = (f"{other}_body", f"{other}_cap")
+        if self.has_distractor:
+            out["distractor"] = ("distractor_body",)
+        return out
+
+    def task_geoms(self) -> tuple[str, ...]:
+        return (f"{self.target}_body", f"{self.target}_cap")
+
+    @property
+    def other_bottle(self) -> str:
+        return "cold_bottle" if self.target == "hot_bottle" else "hot_bottle"
 
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         z = data.body(self.target).xpos[2]

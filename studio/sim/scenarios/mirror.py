@@ -172,6 +172,20 @@ class Mirror(Scenario):
     def constraints(self) -> tuple[Primitive, ...]:
         return wc.workcell(self.name, mirror_present=self.has_mirror).primitives
 
+    def obstacle_geoms(self) -> dict[str, tuple[str, ...]]:
+        out = super().obstacle_geoms()
+        out["wall_behind_ee"] = ()  # modelled, not physical
+        if self.has_mirror:
+            out["mirror"] = ("mirror_collision",)
+        return out
+
+    def task_geoms(self) -> tuple[str, ...]:
+        """Every box is one to touch (two_boxes: either), its pedestal holds it there."""
+        geoms: list[str] = []
+        for name in self.box_centers:
+            geoms += [f"{name}_geom"] + ([f"{name}_pedestal"] if self.is_far(name) else [])
+        return tuple(geoms)
+
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         tip = data.site("slave/tcp").xpos
         for name in self.box_centers:

@@ -1,0 +1,221 @@
+"""The truth about collisions, measured by the simulator: how deep the slave is in an obstacle.
+
+The safety filter keeps its own model of the robot and the obstacles (`policy.safety`); whether
+the robot hit something is answered here, on MuJoCo's geometry with MuJoCo's collision routines,
+which share nothing with the filter's distance code:
+
+- obstacle geoms: the geoms each constraint primitive stands for (`Scenario.obstacle_geoms`);
+  the slave's collision geoms: every geom of a `slave/` body that can touch the world;
+- depth of a (slave, obstacle) geom pair = -dist of MuJoCo's contact between them (contacts
+  exist only for penetrating pairs: geom margins are 0), from the contacts the physics step
+  itself computed (`during_step`) or from `mj_collision` on a configuration (`at_configuration`);
+- a virtual constraint (Scenario III's wall: a half-space with no geom) against every slave
+  geom's exact support: the mesh's vertices as MuJoCo stores them, a box's corners, a
+  cylinder's rim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from policy.safety.primitives import HalfSpace
+from studio.errors import StudioError
+from studio.sim.scene import World
+
+VIOLATION_TOLERANCE_M = 1e-3  # deeper than this inside an obstacle is a violation
+
+
+@dataclass(frozen=True)
+class Depth:
+    """The deepest penetration at one instant: depth [m] (<= 0: none; the clearance to a
+    virtual plane when nothing touches) and the pair (slave geom, obstacle) and the point."""
+
+    depth_m: float
+    slave_geom: str = ""
+    obstacle: str = ""
+    point: tuple[float, float, float] | None = None
+
+    @property
+    def violated(self) -> bool:
+        return self.depth_m > VIOLATION_TOLERANCE_M
+
+
+class Clearance:
+    """Penetration of the slave into the scenario's obstacles, on the simulator's geometry."""
+
+    def __init__(self, world: World) -> None:
+        m = world.model
+        self.model = m
+        prefix = world.slave.prefix
+        self.slave_geoms = np.array(
+            [
+                g
+                for g in range(m.ngeom)
+                if m.body(m.geom_bodyid[g]).name.startswith(prefix)
+                and (m.geom_contype[g] or m.geom_conaffinity[g])
+            ],
+            dtype=int,
+        )
+        self.obstacle_of: dict[int, str] = {}
+        self.planes: list[tuple[str, np.ndarray, float]] = []
+        prims = {p.name: p for p in world.scenario.constraints()}
+        for name, geoms in world.scenario.obstacle_geoms().items():
+            if name not in prims:
+                raise StudioError(f"obstacle {name!r} is not one of the scenario's constraints")
+            if not geoms:
+                p = prims[name]
+                if not isinstance(p, HalfSpace):
+                    raise StudioError(f"virtual obstacle {name!r} must be a half-space")
+                self.planes.append((name, np.asarray(p.normal_base, dtype=float), p.offset_m))
+            for g in geoms:
+                self.obstacle_of[m.geom(g).id] = name
+        self._is_slave = np.zeros(m.ngeom, dtype=bool)
+        self._is_slave[self.slave_geoms] = True
+        self._is_obstacle = np.zeros(m.ngeom, dtype=bool)
+        self._is_obstacle[list(self.obstacle_of)] = True
+        self._scratch: mujoco.MjData | None = None
+        self._slave_qadr = np.array([m.joint(j).qposadr[0] for j in world.slave.joints])
+        self._finger_qadr = np.array(
+            [m.joint(j).qposadr[0] for j in world.slave.finger_joints] if world.has_fingers else [],
+            dtype=int,
+        )
+
+        self._names = {int(g): _geom_label(m, int(g)) for g in range(m.ngeom)}
+        self._plane_points()
+
+    def geom_name(self, g: int) -> str:
+        return self._names[int(g)]
+
+    def _plane_points(self) -> None:
+        """Each slave geom's support points in its own frame, stacked (for the planes)."""
+        m = self.model
+        pts: list[np.ndarray] = []
+        owner: list[np.ndarray] = []
+        for g in self.slave_geoms:
+            kind, size = m.geom_type[g], m.geom_size[g]
+            if kind == mujoco.mjtGeom.mjGEOM_MESH:
+                mid = m.geom_dataid[g]
+                v = m.mesh_vert[m.mesh_vertadr[mid] : m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+                signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                v = signs * size
+            elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+                # a polygon around each cap that contains the cap (1e-3 of the radius outside)
+                a = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+                ring = np.stack((np.cos(a), np.sin(a)), 1) * size[0] / np.cos(np.pi / 72)
+                v = np.concatenate([np.column_stack((ring, np.full(72, z))) for z in (-1, 1)])
+                v[:, 2] *= size[1]
+            else:
+                raise StudioError(f"slave geom {self.geom_name(g)!r}: unsupported type {kind}")
+            pts.append(np.asarray(v, dtype=float))
+            owner.append(np.full(len(v), len(owner)))
+        self._pts = np.concatenate(pts) if pts else np.zeros((0, 3))
+        self._owner = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
+
+    def _contacts(self, data: mujoco.MjData) -> Depth:
+        n = data.ncon
+        if n == 0:
+            return Depth(-np.inf)
+        geom = data.contact.geom[:n]
+        g1, g2 = geom[:, 0], geom[:, 1]
+        s, o = self._is_slave, self._is_obstacle
+        mask = (s[g1] & o[g2]) | (s[g2] & o[g1])
+        if not mask.any():
+            return Depth(-np.inf)
+        dist = data.contact.dist[:n]
+        i = int(np.flatnonzero(mask)[np.argmin(dist[mask])])
+        a, b = int(g1[i]), int(g2[i])
+        slave, obstacle = (a, b) if s[a] else (b, a)
+        return Depth(
+            float(-dist[i]),
+            self.geom_name(slave),
+            self.obstacle_of[obstacle],
+            tuple(float(x) for x in data.contact.pos[i]),  # type: ignore[arg-type]
+        )
+
+    def _planes(self, data: mujoco.MjData) -> Depth:
+        best = Depth(-np.inf)
+        R = data.geom_xmat[self.slave_geoms]
+        p = data.geom_xpos[self.slave_geoms]
+        for name, n, offset in self.planes:
+            k, h = _lowest_point(self._pts, self._owner, R, p, n)
+            depth = float(offset - h)
+            if depth > best.depth_m:
+                g = self._owner[k]
+                point = R[g].reshape(3, 3) @ self._pts[k] + p[g]
+                best = Depth(
+                    depth,
+                    self.geom_name(self.slave_geoms[g]),
+                    name,
+                    tuple(float(x) for x in point),  # type: ignore[arg-type]
+                )
+        return best
+
+    def during_step(self, data: mujoco.MjData) -> Depth:
+        """The deepest penetration of the state the last physics step collided (its contacts)
+        and of the current state's geom poses against the virtual planes."""
+        c = self._contacts(data)
+        p = self._planes(data) if self.planes else Depth(-np.inf)
+        return c if c.depth_m >= p.depth_m else p
+
+    def at_configuration(
+        self, data: mujoco.MjData, q: np.ndarray, finger_m: float | None = None
+    ) -> Depth:
+        """The deepest penetration with the slave's joints at q (and each finger at `finger_m`),
+        the rest of the scene as in `data` (a scratch copy is used; `data` is untouched)."""
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(self.model)
+        d = self._scratch
+        d.qpos[:] = data.qpos
+        d.qpos[self._slave_qadr] = q
+        if finger_m is not None and len(self._finger_qadr):
+            d.qpos[self._finger_qadr] = finger_m
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_collision(self.model, d)
+        return self.during_step(d)
+
+    def pair_depths(self, data: mujoco.MjData) -> dict[tuple[str, str], float]:
+        """Depth [m] of every penetrating (slave geom, obstacle) pair in `data`'s contacts."""
+        out: dict[tuple[str, str], float] = {}
+        s, o = self._is_slave, self._is_obstacle
+        for i in range(data.ncon):
+            a, b = (int(x) for x in data.contact.geom[i])
+            if (s[a] and o[b]) or (s[b] and o[a]):
+                slave, obstacle = (a, b) if s[a] else (b, a)
+                key = (self.geom_name(slave), self.obstacle_of[obstacle])
+                out[key] = max(out.get(key, -np.inf), float(-data.contact.dist[i]))
+        return out
+
+
+def _geom_label(m: mujoco.MjModel, g: int) -> str:
+    """A geom's name, or (unnamed: the URDF's collision meshes) its body's name and index."""
+    name = m.geom(g).name
+    if name:
+        return name
+    body = m.geom_bodyid[g]
+    k = g - int(m.body_geomadr[body])
+    return f"{m.body(body).name}#{k}"
+
+
+@njit(cache=True)
+def _lowest_point(
+    pts: np.ndarray, owner: np.ndarray, xmat: np.ndarray, xpos: np.ndarray, n: np.ndarray
+) -> tuple[int, float]:
+    """The point (index, n . x) lowest along n of the points pts (local to their geom owner[k],
+    posed by xmat (G, 9) row-major and xpos (G, 3))."""
+    best, arg = np.inf, 0
+    for k in range(pts.shape[0]):
+        g = owner[k]
+        h = 0.0
+        for a in range(3):
+            x = xpos[g, a]
+            for b in range(3):
+                x += xmat[g, 3 * a + b] * pts[k, b]
+            h += n[a] * x
+        if h < best:
+            best, arg = h, k
+    return arg, best
