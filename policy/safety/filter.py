@@ -213,7 +213,11 @@ class SafetyFilter:
         for _ in range(_MAX_RESOLVES + _MAX_CORRECTIONS):
             status, reason = FilterStatus.SOLVED, ""
             A = barriers.rows(state, aux, active)
-            lower = -cfg.gamma * h[active]
+            # A pair already inside (h < 0) is asked to recover all of it, not a gamma
+            # fraction (still a CBF condition): a start inside an obstacle gets out in a few
+            # steps instead of approaching the boundary geometrically.
+            h_act = h[active]
+            lower = np.where(h_act < 0.0, -h_act, -cfg.gamma * h_act)
             if tighten is not None:
                 lower += tighten[active]
             if kernels.feasible(dq_nom, A, lower, lb, ub, 0.0):

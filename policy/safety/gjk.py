@@ -16,9 +16,10 @@ How d is computed:
   with s_A the support point of A: exact, inside or out, and p = s_A(-n);
 - box, cylinder: GJK (Gilbert-Johnson-Keerthi) on the Minkowski difference A - B with the
   support maps of both shapes, run until its upper and lower bounds on d meet within 1e-8 m
-  (the returned distance is GJK's lower bound v . w / |v|, never above the true distance). When A and B intersect (or are
-  closer than `TOUCH_M`), GJK reports it and the caller computes the depth with coal's EPA
-  (`barriers.MeshBarriers`): that happens only when the arm already is inside an obstacle.
+  (the returned distance is GJK's lower bound v . w / |v|, never above the true distance).
+  When A and B intersect (or are closer than `TOUCH_M`), GJK reports it and the caller
+  computes the depth with coal's EPA (`barriers.MeshBarriers`): that happens only when the
+  arm already is inside an obstacle.
 - a broad phase first: d >= sd_B(c) - r for A's bounding sphere (c, r), so pairs whose bound
   is above `activation` are left at that bound (status FAR) and cost no GJK.
 """

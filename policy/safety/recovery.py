@@ -4,13 +4,14 @@ Fallback (the QP of eq. cbf_qp has no solution, e.g. the robot is already inside
 
     dq_fb = argmin_dq  1/2 ||dq - dq_rec||^2
             s.t.  grad h_k^T dq >= 0              for violated pairs (h_k < 0): never deeper
-                  grad h_k^T dq + gamma h_k >= 0  for the others: stay safe
+                  grad h_k^T dq + h_k >= 0        for the others: stay safe (to first order)
                   min(lb, 0) <= dq <= max(ub, 0)
 
-with the recovery target dq_rec = sum_k gamma (-h_k) grad h_k / ||grad h_k||^2 over violated
-pairs (each term alone would undo a gamma fraction of its violation) plus a pull back inside the
-joint limits. dq = 0 satisfies every row, so the fallback QP is always feasible; only a solver
-failure leaves it without an answer (the filter then stops).
+with the recovery target dq_rec = sum_k (-h_k) grad h_k / ||grad h_k||^2 over violated pairs
+(each term alone would undo its violation) plus a pull back inside the joint limits. The exact
+check of the step (`SafetyFilter`) then holds it to "no pair deeper, no safe pair unsafe".
+dq = 0 satisfies every row, so the fallback QP is always feasible; only a solver failure
+leaves it without an answer (the filter then stops).
 """
 
 from __future__ import annotations
@@ -54,9 +55,9 @@ def fallback_step(
     gamma = config.gamma
     violated = h_active < 0.0
     norms2 = np.maximum((A * A).sum(axis=1), 1e-12)
-    w = np.where(violated, gamma * -h_active / norms2, 0.0)
+    w = np.where(violated, -h_active / norms2, 0.0)
     target = w @ A + gamma * (np.clip(q, q_min, q_max) - q)
-    lower = np.where(violated, 0.0, -gamma * h_active)
+    lower = np.where(violated, 0.0, -h_active)
     lb_f, ub_f = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
     sol = solver.solve(np.eye(N_JOINTS), -target, A, lower, lb_f, ub_f)
     if sol.status is not QpStatus.OPTIMAL:

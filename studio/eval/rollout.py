@@ -28,11 +28,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from policy.safety.config import FilterConfig
-from policy.safety.filter import SafetyFilter
 from policy.safety.result import FilterResult
 from recorder import Recorder
 from studio.sim.clearance import VIOLATION_TOLERANCE_M, Clearance, Depth
+from studio.sim.guard import scenario_filter
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.episode import episode_meta
@@ -90,19 +89,6 @@ def policy_observation(world: World, frames: Frames) -> dict[str, Any]:
     }
 
 
-def filter_for(world: World, *, margin_m: float = 0.0) -> SafetyFilter:
-    """The scenario's filter on this world's layout (its `constraints()`: every obstacle of
-    the scene, the non-target bottle included), `margin_m` subtracted from every distance."""
-    s = world.scenario
-    return SafetyFilter.for_scenario(
-        s.name,
-        distractor_present="distractor" in s.variant,
-        mirror_present=s.variant == "mirror",
-        config=FilterConfig(margin_m=margin_m),
-        obstacles=s.constraints(),
-    )
-
-
 class Rollout:
     """A policy driving one world; `step()` advances one 100 ms policy period."""
 
@@ -121,8 +107,10 @@ class Rollout:
         self.world = World(config)
         self.policy = policy
         self.filter_on = filter_on
-        self.guard = filter_for(self.world, margin_m=EXECUTION_MARGIN_M[self.world.scenario.name])
-        self.checker = filter_for(self.world)  # zero margin: the model's own figure
+        self.guard = scenario_filter(
+            self.world, margin_m=EXECUTION_MARGIN_M[self.world.scenario.name]
+        )
+        self.checker = scenario_filter(self.world)  # zero margin: the model's own figure
         self.clearance = Clearance(self.world)  # the truth: MuJoCo's geometry
         self.rig = SensorRig(self.world)
         self.recorder = recorder

@@ -5,7 +5,8 @@ the robot hit something is answered here, on MuJoCo's geometry with MuJoCo's col
 which share nothing with the filter's distance code:
 
 - obstacle geoms: the geoms each constraint primitive stands for (`Scenario.obstacle_geoms`);
-  the slave's collision geoms: every geom of a `slave/` body that can touch the world;
+  the slave's collision geoms: every geom of a moving `slave/` body that can touch the world
+  (the base, welded to the table, is not one: MuJoCo never collides it with the world either);
 - depth of a (slave, obstacle) geom pair = -dist of MuJoCo's contact between them (contacts
   exist only for penetrating pairs: geom margins are 0), from the contacts the physics step
   itself computed (`during_step`) or from `mj_collision` on a configuration (`at_configuration`);
@@ -57,6 +58,7 @@ class Clearance:
                 for g in range(m.ngeom)
                 if m.body(m.geom_bodyid[g]).name.startswith(prefix)
                 and (m.geom_contype[g] or m.geom_conaffinity[g])
+                and m.body_weldid[m.geom_bodyid[g]] != 0  # the base: fixed on the table
             ],
             dtype=int,
         )
@@ -77,7 +79,7 @@ class Clearance:
         self._is_slave[self.slave_geoms] = True
         self._is_obstacle = np.zeros(m.ngeom, dtype=bool)
         self._is_obstacle[list(self.obstacle_of)] = True
-        self._scratch: mujoco.MjData | None = None
+        self.scratch_data: mujoco.MjData | None = None
         self._slave_qadr = np.array([m.joint(j).qposadr[0] for j in world.slave.joints])
         self._finger_qadr = np.array(
             [m.joint(j).qposadr[0] for j in world.slave.finger_joints] if world.has_fingers else [],
@@ -162,14 +164,19 @@ class Clearance:
         p = self._planes(data) if self.planes else Depth(-np.inf)
         return c if c.depth_m >= p.depth_m else p
 
+    @property
+    def scratch(self) -> mujoco.MjData:
+        """The data `at_configuration` last collided (its contacts: `pair_depths`)."""
+        if self.scratch_data is None:
+            self.scratch_data = mujoco.MjData(self.model)
+        return self.scratch_data
+
     def at_configuration(
         self, data: mujoco.MjData, q: np.ndarray, finger_m: float | None = None
     ) -> Depth:
         """The deepest penetration with the slave's joints at q (and each finger at `finger_m`),
         the rest of the scene as in `data` (a scratch copy is used; `data` is untouched)."""
-        if self._scratch is None:
-            self._scratch = mujoco.MjData(self.model)
-        d = self._scratch
+        d = self.scratch
         d.qpos[:] = data.qpos
         d.qpos[self._slave_qadr] = q
         if finger_m is not None and len(self._finger_qadr):

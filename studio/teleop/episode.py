@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from policy.safety.filter import SafetyFilter
 from recorder import EpisodeMeta, Recorder
 from studio import __version__
+from studio.sim.clearance import Clearance
+from studio.sim.guard import scenario_filter
 from studio.sim.render_thread import RenderThread
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.scripted import expert_for
@@ -27,8 +28,8 @@ SETTLE_S = 0.3
 class EpisodeOutcome:
     success: bool
     duration_s: float
-    h_min_m: float  # closest approach of the slave's collision spheres to the modelled constraints
-    contacts: tuple[str, ...] = ()  # slave contacts with constraint geometry (must be none)
+    h_min_m: float  # closest approach of the filter's model of the slave to the constraints
+    contacts: tuple[str, ...] = ()  # slave geom / obstacle pairs in contact (MuJoCo; must be none)
     counts: dict[str, int] = field(default_factory=dict)
     episode_id: str | None = None
 
@@ -54,13 +55,6 @@ def episode_meta(world: World, *, operator: str) -> EpisodeMeta:
     )
 
 
-def _constraint_geoms(world: World) -> set[int]:
-    """Geoms of the scenario's modelled constraints (table, walls, obstacles)."""
-    names = {p.name for p in world.scenario.constraints()}
-    geom_names = {"table"} | {f"{n}_body" for n in names} | names | {"mirror_collision"}
-    return {g for g in range(world.model.ngeom) if world.model.geom(g).name in geom_names}
-
-
 def run_scripted_episode(
     config: WorldConfig,
     *,
@@ -74,17 +68,8 @@ def run_scripted_episode(
     try:
         session = TeleopSession(world, sink=recorder, sensors=rig)
         expert = expert_for(world, seed=config.seed if operator_seed is None else operator_seed)
-        guard = SafetyFilter.for_scenario(
-            world.scenario.name,
-            distractor_present="distractor" in world.scenario.variant,
-            mirror_present=world.scenario.variant == "mirror",
-        )
-        watched = _constraint_geoms(world)
-        slave_geoms = {
-            g
-            for g in range(world.model.ngeom)
-            if world.model.body(world.model.geom_bodyid[g]).name.startswith("slave/")
-        }
+        guard = scenario_filter(world)
+        truth = Clearance(world)
         if recorder is not None:
             recorder.begin_episode(episode_meta(world, operator=expert.name))
             if rig is not None:
@@ -100,13 +85,10 @@ def run_scripted_episode(
                 )
         h_min, contacts = [np.inf], set()
 
-        def check() -> None:  # the modelled constraints, and real contact with their geometry
+        def check() -> None:  # the filter's model, and real contact with the obstacles (MuJoCo)
             h_min[0] = min(h_min[0], float(guard.barrier_values(world.slave_q()).min()))
-            d = world.data
-            for c in d.contact[: d.ncon]:
-                pair = {int(c.geom1), int(c.geom2)}
-                if pair & slave_geoms and pair & watched:
-                    contacts.add("/".join(sorted(world.model.geom(g).name for g in pair)))
+            for slave, obstacle in truth.pair_depths(world.data):
+                contacts.add(f"{slave}/{obstacle}")
 
         success = expert.drive(session, settle_s=SETTLE_S, every_10ms=check)
         session.finish()

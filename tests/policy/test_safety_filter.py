@@ -109,7 +109,12 @@ def test_closed_loop_never_lets_a_sphere_into_an_obstacle_nor_a_joint_past_its_l
 
 def test_pushing_into_the_mirror_wall_is_blocked_and_reported(filters):
     f = filters["mirror"]
-    r = f.step(f.home_q, np.array([0.02, 0, 0, 0, 0, 0]))
+    q = f.home_q  # 4 cm from the wall: the first pushes pass, then the wall binds
+    for _ in range(10):
+        r = f.step(q, np.array([0.02, 0, 0, 0, 0, 0]))
+        if r.intervened:
+            break
+        q = q + r.dq_safe
     assert r.status is FilterStatus.SOLVED and r.intervened
     assert r.intervention_rad > 0 and r.ee_delta_safe[0] < r.ee_delta_nominal[0]
     assert any(c.primitive == "wall_behind_ee" for c in r.binding_constraints)
@@ -132,6 +137,42 @@ def test_invalid_commands_give_zero_motion_and_a_flagged_result(filters, u):
     assert r.status is FilterStatus.STOPPED and r.intervened
     assert r.reason in ("non_finite_input", "oversized_input")
     assert np.array_equal(r.dq_safe, np.zeros(7))
+
+
+@pytest.mark.parametrize("gripper", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_gripper_command_stops_like_any_other_input(filters, gripper):
+    f = filters["hot_cold"]
+    r = f.step(f.home_q, np.array([0.001, 0, 0, 0, 0, 0, gripper]))
+    assert r.status is FilterStatus.STOPPED and r.reason == "non_finite_input"
+    assert np.array_equal(r.dq_safe, np.zeros(7))
+
+
+@pytest.mark.parametrize(
+    "u",
+    [
+        np.array(["0.01", "0", "0", "0", "0", "0"]),
+        np.array([0.01, 0, 0, 0, 0, 1j]),
+        "0.01 0 0 0 0 0",
+        [0.01, 0, 0, 0, 0, None],
+    ],
+)
+def test_strings_complex_numbers_and_objects_are_input_errors(filters, u):
+    with pytest.raises(SafetyInputError, match="real numbers"):
+        filters["mirror"].step(filters["mirror"].home_q, u)
+
+
+def test_a_float32_command_of_exactly_the_maximum_size_is_accepted(filters):
+    f = filters["mirror"]
+    cfg = f.config
+    for u in (
+        np.array([cfg.max_translation_m, 0, 0, 0, 0, 0], dtype=np.float32),
+        np.array([0, 0, 0, 0, 0, cfg.max_rotation_rad], dtype=np.float32),
+        np.array([0, -cfg.max_translation_m, 0, 0, 0, 0], dtype=np.float32),
+    ):
+        r = f.step(f.home_q, u)
+        assert r.status is not FilterStatus.STOPPED, r.reason
+    r = f.step(f.home_q, np.array([cfg.max_translation_m * 1.001, 0, 0, 0, 0, 0]))
+    assert r.reason == "oversized_input"
 
 
 def test_a_non_finite_joint_reading_stops(filters):
@@ -194,7 +235,11 @@ def test_a_solver_failure_stops_the_robot():
     wc = workcell("mirror", mirror_present=True)
     robot = PandaKinematics.for_end_effector(wc.end_effector)
     f = SafetyFilter(robot, wc.primitives, FilterConfig(), solver=_FailingSolver())
-    r = f.step(np.asarray(wc.home_q), np.array([0.02, 0, 0, 0, 0, 0]))  # needs the QP
+    ok = SafetyFilter(robot, wc.primitives, FilterConfig())
+    q, u = np.asarray(wc.home_q), np.array([0.02, 0, 0, 0, 0, 0])
+    while not ok.step(q, u).intervened:  # up to where the push needs the QP
+        q = q + ok.step(q, u).dq_safe
+    r = f.step(q, u)
     assert r.status is FilterStatus.STOPPED and r.reason == "solver_failure"
     assert np.array_equal(r.dq_safe, np.zeros(7)) and r.intervened
 
