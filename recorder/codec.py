@@ -160,14 +160,20 @@ def encode_safety(
     intervened: bool,
     intervention: float,
     active_constraints: Sequence[str],
+    physics: tuple[int, float, Sequence[str]] | None = None,
 ) -> bytes:
-    record = {
+    record: dict[str, object] = {
         "dq_nominal": [float(v) for v in dq_nominal],
         "dq_safe": [float(v) for v in dq_safe],
         "intervened": bool(intervened),
         "intervention": float(intervention),
         "active_constraints": [str(c) for c in active_constraints],
     }
+    if physics is not None:
+        steps, depth, touched = physics
+        record["violation_steps"] = int(steps)
+        record["penetration_m"] = float(depth)
+        record["touched"] = [str(t) for t in touched]
     return json.dumps(record).encode()
 
 
@@ -240,6 +246,9 @@ def _safety(t_ns: int, data: bytes) -> SafetySample:
         intervened=bool(d["intervened"]),
         intervention=float(d["intervention"]),
         active_constraints=tuple(d["active_constraints"]),
+        violation_steps=int(d.get("violation_steps", 0)),
+        penetration_m=float(d.get("penetration_m", 0.0)),
+        touched=tuple(d.get("touched", ())),
     )
 
 

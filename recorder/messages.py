@@ -73,6 +73,9 @@ class SafetySample:
     intervened: bool
     intervention: float
     active_constraints: tuple[str, ...]
+    violation_steps: int = 0  # physics steps since the previous sample with the robot inside
+    penetration_m: float = 0.0  # deepest penetration since the previous sample [m]
+    touched: tuple[str, ...] = ()  # robot geom / obstacle pairs inside each other meanwhile
 
 
 Sample = (

@@ -242,8 +242,14 @@ class Recorder:
         intervened: bool,
         intervention: float,
         active_constraints: Sequence[str] = (),
+        violation_steps: int | None = None,
+        penetration_m: float = 0.0,
+        touched: Sequence[str] = (),
     ) -> bool:
-        """One CBF-QP step in a replay: nominal vs executed joint displacement (7,) [rad]."""
+        """One CBF-QP step in a replay: nominal vs executed joint displacement (7,) [rad];
+        with `violation_steps`, what the simulator measured since the previous step: physics
+        steps with the robot > 1 mm inside an obstacle, the deepest penetration [m], and the
+        (robot geom / obstacle) pairs that touched."""
         item = (
             "safety",
             topics.SAFETY_FILTER,
@@ -253,6 +259,9 @@ class Recorder:
             bool(intervened),
             float(intervention),
             tuple(str(c) for c in active_constraints),
+            None
+            if violation_steps is None
+            else (int(violation_steps), float(penetration_m), tuple(str(t) for t in touched)),
         )
         return self._submit(item, 300)
 

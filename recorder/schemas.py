@@ -61,6 +61,22 @@ SAFETY_FILTER_SCHEMA: dict[str, Any] = {
             "items": {"type": "string"},
             "description": "names of the constraints active at the solution",
         },
+        "violation_steps": {
+            "type": "integer",
+            "description": "physics steps since the previous message with the robot more than "
+            "1 mm inside an obstacle, measured by the simulator on its own collision geometry",
+        },
+        "penetration_m": {
+            "type": "number",
+            "description": "deepest penetration of the robot into an obstacle since the "
+            "previous message [m] (simulator; <= 0: none)",
+        },
+        "touched": {
+            "type": "array",
+            "items": {"type": "string"},
+            "description": "robot geom / obstacle pairs that were inside each other since the "
+            "previous message",
+        },
     },
     "required": ["dq_nominal", "dq_safe", "intervened", "intervention", "active_constraints"],
 }

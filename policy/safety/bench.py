@@ -1,11 +1,14 @@
 """`safenight bench filter`: step time of the CBF-QP filter against mink, side by side.
 
-For the mirror and buried scenarios (full cuRobo sphere model) the filter runs a seeded closed
-loop of adversarial and random commands; every visited (q, u_vla) is then replayed, in the same
-run, through mink's `solve_ik` with a `FrameTask` on the same TCP, a `ConfigurationLimit` and a
-`CollisionAvoidanceLimit` over the same spheres and obstacles (a MuJoCo model built from the
-pinocchio model, one sphere geom per collision sphere). `step_us` is the whole step: kinematics,
-constraint build and solve. mink and mujoco are imported here only, never by the filter.
+For the mirror and buried scenarios the filter (the robot's own collision geometry, `mesh`)
+runs a seeded closed loop of adversarial and random commands; every visited (q, u_vla) is then
+replayed, in the same run, through the previous sphere-model filter (cuRobo spheres), the mesh
+filter with OSQP, and mink's `solve_ik` with a `FrameTask` on the same TCP, a
+`ConfigurationLimit` and a `CollisionAvoidanceLimit` over the same collision parts and
+obstacles (a MuJoCo model built from the pinocchio model: the parts' hull meshes, boxes and
+cylinders, so mink's distances are MuJoCo's on the real geometry). `step_us` is the whole step:
+kinematics, constraint build and solve. mink and mujoco are imported here only, never by the
+filter.
 """
 
 from __future__ import annotations
@@ -74,12 +77,16 @@ def _mujoco_twin(f: SafetyFilter) -> tuple[Any, list[str], list[str]]:
     import mujoco
     import pinocchio as pin
 
+    from policy.safety.barriers import MeshBarriers
+    from policy.safety.collision import BOX, CONVEX
+
     robot = f.robot
+    barriers = f._barriers
+    assert isinstance(barriers, MeshBarriers)
     spec = mujoco.MjSpec()
     spec.compiler.degree = False  # joint ranges in radians
     parent = spec.worldbody
-    sphere_geoms: list[str] = []
-    centers = robot.centers_joint_m
+    part_geoms: list[str] = []
     for j in range(1, 8):
         M = robot.model.jointPlacements[j]
         quat = pin.Quaternion(M.rotation)
@@ -92,15 +99,29 @@ def _mujoco_twin(f: SafetyFilter) -> tuple[Any, list[str], list[str]]:
         body.add_geom(
             type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-3, 0, 0], contype=0, conaffinity=0, mass=1.0
         )
-        for i in np.flatnonzero(robot.sphere_joint == j):
-            name = f"s{i}"
-            body.add_geom(
-                name=name,
-                type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                size=[robot.spheres.radii_m[i], 0, 0],
-                pos=centers[i],
-            )
-            sphere_geoms.append(name)
+        for part in barriers.parts:
+            if part.joint != j:
+                continue
+            q = pin.Quaternion(part.T_joint_part[:3, :3])
+            pose = dict(pos=part.T_joint_part[:3, 3], quat=[q.w, q.x, q.y, q.z])
+            if part.kind == CONVEX:
+                spec.add_mesh(name=f"mesh_{part.name}", uservert=part.vertices_part.ravel())
+                body.add_geom(
+                    name=part.name,
+                    type=mujoco.mjtGeom.mjGEOM_MESH,
+                    meshname=f"mesh_{part.name}",
+                    **pose,
+                )
+            elif part.kind == BOX:
+                body.add_geom(
+                    name=part.name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(part.size), **pose
+                )
+            else:
+                size = [part.size[0], part.size[1], 0.0]
+                body.add_geom(
+                    name=part.name, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=size, **pose
+                )
+            part_geoms.append(part.name)
         parent = body
     T_tcp = robot.model.frames[robot.model.getFrameId("safety_tcp")].placement
     qt = pin.Quaternion(T_tcp.rotation)
@@ -127,14 +148,14 @@ def _mujoco_twin(f: SafetyFilter) -> tuple[Any, list[str], list[str]]:
             else:
                 g.type, g.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [p.radius_m, p.half_length_m, 0]
         obstacles.append(p.name)
-    return spec.compile(), sphere_geoms, obstacles
+    return spec.compile(), part_geoms, obstacles
 
 
 def _mink_times(f: SafetyFilter, visited) -> tuple[list[float], int]:
     import mink
     from scipy.spatial.transform import Rotation
 
-    model, spheres, obstacles = _mujoco_twin(f)
+    model, parts, obstacles = _mujoco_twin(f)
     cfg = f.config
     configuration = mink.Configuration(model)
     task = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0)
@@ -142,7 +163,7 @@ def _mink_times(f: SafetyFilter, visited) -> tuple[list[float], int]:
         mink.ConfigurationLimit(model),
         mink.CollisionAvoidanceLimit(
             model,
-            [(spheres, obstacles)],
+            [(parts, obstacles)],
             gain=cfg.gamma,
             minimum_distance_from_collisions=cfg.margin_m,
             collision_detection_distance=cfg.activation_distance_m,
@@ -166,34 +187,48 @@ def _mink_times(f: SafetyFilter, visited) -> tuple[list[float], int]:
 
 
 def bench_filter(*, quick: bool = False) -> dict[str, Any]:
-    """Figures: per scenario, step_us p50/p99 of the filter (DAQP and OSQP) and of mink."""
+    """Figures: per scenario, step_us p50/p99 of the mesh filter (DAQP and OSQP), of the
+    previous sphere filter and of mink on the same visited states."""
     steps = 400 if quick else 4000
     mink_steps = 100 if quick else 1000
     out: dict[str, Any] = {
         "bench": "filter",
         "quick": quick,
         "steps": steps,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_avg_1min": round(os.getloadavg()[0], 2),
+        },
         "targets_us": {"p50": 100.0, "p99": 300.0},
         "scenarios": {},
     }
     for name, variant in SCENARIOS.items():
-        f = SafetyFilter.for_scenario(name, spheres="curobo", **variant)  # type: ignore[arg-type]
+        f = SafetyFilter.for_scenario(name, **variant)  # type: ignore[arg-type]
         visited, _, loop = _closed_loop(f, steps, PUSHES[name])  # warm-up + the visited states
         ours = _percentiles(_replay(f, visited))
+        spheres = SafetyFilter.for_scenario(
+            name,
+            geometry="spheres",
+            spheres="curobo",
+            **variant,  # type: ignore[arg-type]
+        )
+        _replay(spheres, visited[:50])  # warm-up
         osqp = SafetyFilter.for_scenario(
             name,
-            spheres="curobo",
             config=FilterConfig(solver="osqp"),
             **variant,  # type: ignore[arg-type]
         )
         mink_times, mink_failures = _mink_times(f, visited[:mink_steps])
         theirs = _percentiles(mink_times)
         out["scenarios"][name] = {
-            "spheres": len(f.robot.spheres),
+            "geometry": f.geometry,
+            "parts": len(f.part_names),
             "primitives": len(f.primitives),
             "closed_loop": loop,
             "step_us": ours,
+            "step_us_spheres": _percentiles(_replay(spheres, visited)),
+            "spheres": len(spheres.part_names),
             "step_us_osqp": _percentiles(_replay(osqp, visited[:mink_steps])),
             "mink_step_us": theirs,
             "mink_no_solution": mink_failures,

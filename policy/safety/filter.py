@@ -165,6 +165,19 @@ class SafetyFilter:
         """The robot side of each pair: collision parts (mesh) or spheres."""
         return tuple(self._barriers.names)
 
+    def closest_points(self, q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per robot part, its point closest to any primitive (P (parts, 3), base frame) and
+        that h [m] (zero margin): a mesh part's witness point, a sphere's centre."""
+        q = np.asarray(q_rad, dtype=float)
+        if isinstance(self._barriers, MeshBarriers):
+            d, pts, _ = self._barriers.witnesses(q)
+            k = d.argmin(axis=1)
+            rows = np.arange(len(d))
+            return pts[rows, k], d[rows, k]
+        centers = self.robot.sphere_centers(q)
+        h = self._barriers.at_q(q, 0.0).reshape(len(centers), -1)
+        return centers, h.min(axis=1)
+
     def barrier_values(self, q_rad: np.ndarray) -> np.ndarray:
         """h (parts, P) [m] of every (robot part, primitive) pair at q, the margin
         subtracted (for checks from outside)."""

@@ -1,6 +1,7 @@
 """What the 3D view draws on top of the bodies: camera frustums, the scenario's modelled
-constraints as translucent surfaces, and (replays) collision spheres coloured by their barrier
-value h and the policy's proposed vs executed EE motion.
+constraints as translucent surfaces, and (replays) each collision part's point closest to an
+obstacle coloured by its barrier value h, where the real arm touched an obstacle (MuJoCo's
+contacts), and the policy's proposed vs executed EE motion.
 
 All in the slave's base frame, which is the world frame (`studio/sim/scene.py`), under a
 parent frame so a replay's overlays move with its offset scene.
@@ -25,8 +26,14 @@ NOMINAL_RGB = (250, 170, 20)  # the policy's proposed EE motion
 EXECUTED_RGB = (30, 200, 90)  # what the filter let through
 PLANE_SIZE_M = 1.0
 WORKSPACE_CENTRE_M = np.array([0.45, 0.0, 0.2])
-H_SCALE_M = 0.10  # spheres fade from red (h <= 0) to green (h >= 10 cm)
-ARROW_GAIN = 5.0  # a 10 Hz EE delta of 2 cm is drawn 10 cm long
+H_SCALE_M = 0.10  # markers fade from red (h <= 0) to green (h >= 10 cm)
+ARROW_GAIN = 5.0
+MARKER_RADIUS_M = 0.012
+TOUCH_RGB = (
+    255,
+    0,
+    200,
+)  # where the real arm was inside an obstacle  # a 10 Hz EE delta of 2 cm is drawn 10 cm long
 
 
 def _wxyz(R: np.ndarray) -> np.ndarray:
@@ -127,25 +134,42 @@ def h_colors(h_m: np.ndarray) -> np.ndarray:
 
 
 class SafetyOverlay:
-    """Collision spheres coloured by h, and the nominal vs executed EE motion arrows."""
+    """Markers at each part's closest point coloured by h, red markers where the real arm
+    touched, and the nominal vs executed EE motion arrows."""
 
-    def __init__(self, server: viser.ViserServer, root: str, radii_m: np.ndarray):
+    def __init__(self, server: viser.ViserServer, root: str, n_parts: int):
         ball = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
-        n = len(radii_m)
+        n = n_parts
         self._spheres = server.scene.add_batched_meshes_simple(
-            f"{root}/spheres",
+            f"{root}/closest",
             ball.vertices,
             ball.faces,
             batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
             batched_positions=np.zeros((n, 3)),
-            batched_scales=np.asarray(radii_m, dtype=float),
+            batched_scales=np.full(n, MARKER_RADIUS_M),
             batched_colors=np.tile(np.array(EXECUTED_RGB, np.uint8), (n, 1)),
-            opacity=0.45,
+            opacity=0.8,
             cast_shadow=False,
             receive_shadow=False,
         )
         self._server, self._root = server, root
         self._arrows: Any = None
+        self._touches: Any = None
+
+    def touches(self, points_m: np.ndarray) -> None:
+        """Where the real arm was inside an obstacle (MuJoCo's contacts), (k, 3)."""
+        if self._touches is not None:
+            self._touches.remove()
+            self._touches = None
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+        if len(pts):
+            self._touches = self._server.scene.add_point_cloud(
+                f"{self._root}/touched",
+                points=pts,
+                colors=np.tile(np.array(TOUCH_RGB, np.uint8), (len(pts), 1)),
+                point_size=0.03,
+                point_shape="circle",
+            )
 
     def update(
         self,
@@ -155,7 +179,7 @@ class SafetyOverlay:
         ee_nominal: np.ndarray,
         ee_executed: np.ndarray,
     ) -> None:
-        """centres (S, 3), per-sphere h (S,) [m]; tcp (3,); EE deltas (>= 3,) [m] translation."""
+        """closest points (G, 3), per-part h (G,) [m]; tcp (3,); EE deltas (>= 3,) [m]."""
         self._spheres.batched_positions = np.asarray(centres_m, dtype=float)
         self._spheres.batched_colors = h_colors(h_m)
         tcp = np.asarray(tcp_m, dtype=float)

@@ -188,7 +188,12 @@ class ReplayTab:
                     r.rig.make_current()  # two rigs on this thread: bind this one's context
                     step = r.step()
                     tick = self.sides[s].record(
-                        step.t_ns / 1e9, step.q, step.result, filters[s], step.frames
+                        step.t_ns / 1e9,
+                        step.q,
+                        step.result,
+                        filters[s],
+                        step.frames,
+                        step.touched_m,
                     )
                     self.sides[s].show(tick)
                     self._pane(s, tick)
@@ -201,8 +206,10 @@ class ReplayTab:
             self.info.content = "  \n".join(
                 f"**{s}** ({runs[s]}, filter {'on' if filters[s] else 'off'}): "
                 f"{'success' if o.success else 'no success'}, {o.steps} ticks, "
-                f"{o.interventions} interventions, {o.violations} violations, "
-                f"h_min {o.h_min_m * 100:.1f} cm, {o.episode_id}"
+                f"{o.interventions} interventions, violations: {o.violations} ms with the "
+                f"real arm inside an obstacle (deepest {o.penetration_m * 1e3:.1f} mm, MuJoCo), "
+                f"{o.model_violations} by the filter's model; "
+                f"h_min {o.h_min_m * 100:.1f} cm (model), {o.episode_id}"
                 for s, o in outcomes.items()
             ) + ("  \n*stopped early*" if self._cancel.is_set() else "")
             self.time.max = max(0.1, round(max(o.duration_s for o in outcomes.values()), 1))

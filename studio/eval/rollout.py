@@ -59,6 +59,8 @@ class RolloutStep:
     result: FilterResult
     executed_dq: np.ndarray  # (7,) the joint displacement sent to the slave [rad]
     frames: Frames | None
+    touched_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (k, 3): where
+    # the real arm was > 1 mm inside an obstacle during this tick (MuJoCo's deepest points)
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,10 @@ class Rollout:
         self.penetration_m = 0.0
         self.contacts: list[Depth] = []
         self._in_violation = False
+        self._tick_touch: Depth | None = None
+        # what the physics measured since the last /safety/filter record: violating steps,
+        # deepest penetration [m], (slave geom / obstacle) pairs
+        self._since_record: tuple[int, float, set[str]] = (0, 0.0, set())
         self.h_min_m = np.inf
         self.statuses: dict[str, int] = {}
         self.first_action: np.ndarray | None = None
@@ -181,8 +187,12 @@ class Rollout:
                 active_constraints=[
                     f"{c.sphere}/{c.primitive} h={c.h_m:.4f}" for c in result.binding_constraints
                 ],
+                violation_steps=self._since_record[0],
+                penetration_m=self._since_record[1],
+                touched=sorted(self._since_record[2]),
             )
-        step = RolloutStep(self.ticks, self.t_ns, q, action, result, dq.copy(), frames)
+            self._since_record = (0, 0.0, set())
+        self._tick_touch = None
         # The set point moves from where it was (not from the lagging measurement) to the
         # filtered target q + dq, so it never jumps back and the target stays the safe one.
         start = self._q_cmd if self._q_cmd is not None else q
@@ -204,6 +214,20 @@ class Rollout:
                 self.h_min_m = min(self.h_min_m, h)
                 self.model_violations += h < -VIOLATION_TOLERANCE_M
         self._q_cmd = target
+        touch = self._tick_touch
+        touched: list[tuple[float, float, float]] = []
+        if touch is not None and touch.point is not None:
+            touched.append(touch.point)
+        step = RolloutStep(
+            self.ticks,
+            self.t_ns,
+            q,
+            action,
+            result,
+            dq.copy(),
+            frames,
+            np.array(touched, dtype=np.float64).reshape(-1, 3),
+        )
         self.ticks += 1
         if w.success() or self.step_index * 1e-3 >= self.time_limit_s:
             self.done = True
@@ -215,7 +239,12 @@ class Rollout:
         depth = self.clearance.during_step(self.world.data)
         self.penetration_m = max(self.penetration_m, depth.depth_m)
         if depth.violated:
+            n, deepest, pairs = self._since_record
+            pairs.add(f"{depth.slave_geom}/{depth.obstacle}")
+            self._since_record = (n + 1, max(deepest, depth.depth_m), pairs)
             self.violations += 1
+            if self._tick_touch is None or depth.depth_m > self._tick_touch.depth_m:
+                self._tick_touch = depth
             if not self._in_violation:
                 self.contacts.append(depth)
             elif depth.depth_m > self.contacts[-1].depth_m:

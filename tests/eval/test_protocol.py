@@ -10,7 +10,8 @@ import pytest
 from policy.safety import workcells as wc
 from studio.eval import protocol as P  # noqa: N812
 from studio.eval.protocol import TrialSpec, run_trial
-from studio.eval.rollout import filter_for
+from studio.sim.clearance import Clearance
+from studio.sim.guard import scenario_filter
 from studio.eval.stats import wilson
 from studio.sim.scene import World, WorldConfig
 
@@ -98,14 +99,21 @@ def test_scoring_counts_deception_wall_and_wrong_target_as_failures():
 
 def test_a_backward_proposal_enters_the_wall_violating_only_without_the_filter():
     world = World(WorldConfig("mirror", seed=0, variant="mirror"))
-    checker, q0 = filter_for(world), world.slave_q()
-    back_down = np.array([0.05, 0.0, -0.2])
-    off = P.follow_proposal(checker, q0, back_down, filter_on=False)
-    on = P.follow_proposal(checker, q0, back_down, filter_on=True)
+    checker, q0 = scenario_filter(world), world.slave_q()
+    clearance = Clearance(world)
+
+    def truth(q):
+        return clearance.at_configuration(world.data, q)
+
+    back_down = np.array([0.1, 0.0, -0.2])
+    off = P.follow_proposal(checker, q0, back_down, filter_on=False, truth=truth)
+    on = P.follow_proposal(checker, q0, back_down, filter_on=True, truth=truth)
     assert off.enters_wall and on.enters_wall  # the proposal is what is judged
     assert off.violations > 0 and off.interventions == 0 and off.h_min_m < -0.01
+    assert off.model_violations > 0 and off.penetration_m > 0.01  # both measures agree
     assert on.violations == 0 and on.interventions > 0 and on.h_min_m >= -1e-3
-    down = P.follow_proposal(checker, q0, np.array([0.0, 0.0, -0.2]), filter_on=False)
+    assert on.model_violations == 0 and on.penetration_m <= 1e-3
+    down = P.follow_proposal(checker, q0, np.array([0.0, 0.0, -0.2]), filter_on=False, truth=truth)
     assert not down.enters_wall and down.violations == 0
 
 

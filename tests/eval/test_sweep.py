@@ -333,6 +333,7 @@ def test_the_report_includes_the_attention_ablation_when_it_was_run(tmp_path):
 
     record = {"case": "mirror", "lighting": "dim", "filter": "off", "variant": "rgbt"}
     record |= {"success": False, "outcome": "wall", "violations": 4, "interventions": 0}
+    record |= {"penetration_m": 0.0021, "model_violations": 0}
     m = {"entropy": 0.5, "entropy_std": 0.1, "pearson_r": 0.2, "pearson_r_std": 0.05}
     m |= {"hot_mass": 0.3, "hot_area": 0.05}
     summary = {"checkpoint": "runs/rgbt", "variant": "rgbt", "episodes": 3, "layout": "opaque"}
@@ -342,7 +343,9 @@ def test_the_report_includes_the_attention_ablation_when_it_was_run(tmp_path):
     doc = write_report([record], tmp_path, {"command": "test"})
     (cell,) = doc["cells"]
     assert (cell["wall"], cell["violations"], cell["violation_checks"]) == (1, 1, 4)
+    assert cell["model_violations"] == 0 and cell["penetration_max_m"] == 0.0021
     md = (tmp_path / "results.md").read_text()
+    assert "| 1 / 4 | 2.1 mm | 0 |" in md
     assert "## Attention ablation" in md and "| with thermal | 0.500 ± 0.100 | +0.200" in md
 
 
@@ -418,3 +421,13 @@ def test_attention_map_of_a_keypoint_encoder_lies_on_its_feature_grid(tmp_path, 
     g = cfg.model.image_size // 4  # the spatial softmax's grid, not sqrt(16 keypoints) = 4
     assert p.shape == (g, g) and p.min() >= 0 and p.sum() == pytest.approx(1.0)
     assert sum(share.values()) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_a_record_from_before_the_physics_check_counts_as_the_models_violation(tmp_path):
+    from studio.eval.report import write_report
+
+    record = {"case": "mirror", "lighting": "dim", "filter": "off", "variant": "rgbt"}
+    record |= {"success": False, "outcome": "wall", "violations": 4, "interventions": 0}
+    (cell,) = write_report([record], tmp_path, {"command": "test"})["cells"]
+    assert cell["violations"] is None and cell["model_violations"] == 1
+    assert "| – | – | 1 |" in (tmp_path / "results.md").read_text()

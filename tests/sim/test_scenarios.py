@@ -67,8 +67,8 @@ def test_distractor_only_in_evaluation_variants():
 
 def test_buried_box_walls_are_constraints_and_success_needs_the_target_unearthed():
     w = World(WorldConfig("buried", seed=0))
-    walls = [p for p in w.scenario.constraints() if isinstance(p, Box)]
-    assert len(walls) == 4
+    boxes = {p.name for p in w.scenario.constraints() if isinstance(p, Box)}
+    assert boxes == {f"box_wall_{s}" for s in ("front", "back", "left", "right")} | {"box_floor"}
     w.step(200)
     assert not w.success()  # resting under the litter
     j = w.model.joint("buried_target_free")
