@@ -13,13 +13,33 @@ Two models behind one interface (`SafetyFilter` uses either):
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from policy.safety import gjk, kernels
 from policy.safety.collision import BOX, CONVEX, CYLINDER, PackedParts, pack, robot_parts
 from policy.safety.distance import Environment
 from policy.safety.errors import SafetyConfigError
-from policy.safety.kinematics import KinematicState, PandaKinematics
+from policy.safety.kinematics import TCP_FRAME, PandaKinematics
+
+
+class Front(NamedTuple):
+    """What one step's QP needs at q (`front`): J (6, 7) the TCP Jacobian, H = J^T J + lambda I,
+    g = J^T u, the nominal step dq_nom = H^-1 g (None if H is not positive definite), the
+    joint-step bounds lb, ub (7,), the barriers h of every pair (flat), and what `rows` needs."""
+
+    J: np.ndarray
+    H: np.ndarray
+    g: np.ndarray
+    dq_nom: np.ndarray | None
+    lb: np.ndarray
+    ub: np.ndarray
+    h: np.ndarray
+    Jv0: np.ndarray
+    Jw: np.ndarray
+    aux: Any  # spheres: centres (S, 3); mesh: (witness points, normals)
 
 
 class SphereBarriers:
@@ -35,14 +55,26 @@ class SphereBarriers:
     def __len__(self) -> int:
         return len(self.names)
 
-    def at_state(self, state: KinematicState, margin: float, activation: float):
+    def front(self, q: np.ndarray, u: np.ndarray, params: np.ndarray) -> Front:
+        """`Front` at q for the command u (params: see `gjk.front`)."""
+        lam, margin, step = params[0], params[1], params[3]
+        state = self.robot.evaluate(q)
+        J = state.J_tcp
+        H = J.T @ J + lam * np.eye(len(q))
+        g = J.T @ u
+        _, dq_nom, info = dposv(H, g)
+        lb = np.minimum(np.maximum(params[4:11] - q, -step), step)
+        ub = np.minimum(np.maximum(params[11:18] - q, -step), step)
         h = self.env.barriers(state.centers_base_m, self._radii, margin)
-        return h, state.centers_base_m
+        return Front(
+            J, H, g, dq_nom if info == 0 else None, lb, ub, h, state.Jv0, state.Jw,
+            state.centers_base_m,
+        )  # fmt: skip
 
-    def rows(self, state: KinematicState, aux, active: np.ndarray) -> np.ndarray:
+    def rows(self, front: Front, active: np.ndarray) -> np.ndarray:
         env = self.env
         return kernels.cbf_rows(
-            aux, active, env.kind, env.geom, state.Jv0, state.Jw, self.robot.sphere_joint
+            front.aux, active, env.kind, env.geom, front.Jv0, front.Jw, self.robot.sphere_joint
         )
 
     def at_q(self, q: np.ndarray, margin: float, activation: float = np.inf) -> np.ndarray:
@@ -65,6 +97,9 @@ class MeshBarriers:
         if any(k != "JointModelRZ" for k in kinds):
             raise SafetyConfigError(f"the mesh model needs revolute-z joints, got {kinds}")
         self._X = np.array([M.homogeneous for M in model.jointPlacements.tolist()])
+        self._T_j7_tcp = model.frames[model.getFrameId(TCP_FRAME)].placement.homogeneous
+        if model.frames[model.getFrameId(TCP_FRAME)].parentJoint != 7:
+            raise SafetyConfigError("the TCP frame must hang on joint 7")
         self.lever_bound_m = self._levers()
 
     def _levers(self) -> np.ndarray:
@@ -91,25 +126,49 @@ class MeshBarriers:
         else:
             out = gjk.barriers(T, p.pf, p.pi, p.verts, env.kind, env.geom, margin, activation)
         h, pts, nrm, status = out
-        touching = np.flatnonzero(status == gjk.TOUCHING)
-        if len(touching):
+        if status.max(initial=0) == gjk.TOUCHING:
             if T is None:
                 T = gjk.joint_placements(q, self._X)
-            for f in touching:
-                i, k = divmod(int(f), len(env))
-                d, pa, n = self._penetration(T, i, k)
-                h[f], pts[f], nrm[f] = d - margin, pa, n
+            self._touching(T, status, margin, h, pts, nrm)
         return h, pts, nrm
 
-    def at_state(self, state: KinematicState, margin: float, activation: float):
-        h, pts, nrm = self._eval(state.T_joints, margin, activation)
-        return h, (pts, nrm)
+    def _touching(self, T, status, margin, h, pts, nrm) -> None:
+        """Pairs GJK found in contact: depth, witness and normal from coal's EPA (in place)."""
+        for f in np.flatnonzero(status == gjk.TOUCHING):
+            i, k = divmod(int(f), len(self.env))
+            d, pa, n = self._penetration(T, i, k)
+            h[f], pts[f], nrm[f] = d - margin, pa, n
 
-    def rows(self, state: KinematicState, aux, active: np.ndarray) -> np.ndarray:
-        pts, nrm = aux
-        return gjk.witness_rows(
-            pts, nrm, active, len(self.env), self.packed.pi, state.Jv0, state.Jw
+    def front(self, q: np.ndarray, u: np.ndarray, params: np.ndarray) -> Front:
+        """`Front` at q for the command u, in one compiled call (`gjk.front`)."""
+        p, env = self.packed, self.env
+        T, J, Jv0, Jw, H, g, dq_nom, ok, lb, ub, h, pts, nrm, status, touching = gjk.front(
+            q, u, self._X, self._T_j7_tcp, p.pf, p.pi, p.verts, env.kind, env.geom, params
         )
+        if touching:
+            self._touching(T, status, params[1], h, pts, nrm)
+        return Front(J, H, g, dq_nom if ok else None, lb, ub, h, Jv0, Jw, (pts, nrm))
+
+    def rows(self, front: Front, active: np.ndarray) -> np.ndarray:
+        pts, nrm = front.aux
+        pi = self.packed.pi
+        return gjk.witness_rows(pts, nrm, active, len(self.env), pi, front.Jv0, front.Jw)
+
+    def check(
+        self, q: np.ndarray, dq: np.ndarray, h: np.ndarray, margin: float, mid_tol: float
+    ) -> tuple[int, np.ndarray, np.ndarray]:
+        """(pairs breaking invariance, h at q + dq, h at q + dq / 2) (`gjk.check_step`)."""
+        p, env = self.packed, self.env
+        bad, h_end, h_mid, touching = gjk.check_step(
+            q, dq, h, self.lever_bound_m, self._X, p.pf, p.pi, p.verts, env.kind, env.geom,
+            margin, mid_tol,
+        )  # fmt: skip
+        if touching:  # a pair in contact: its depth from coal, then count again
+            h_end = self.at_q(q + dq, margin, 0.0)
+            h_mid = self.at_q(q + 0.5 * dq, margin, 0.0)
+            floor = np.minimum(h, 0.0)
+            bad = int(np.count_nonzero((h_end < floor) | (h_mid < floor - mid_tol)))
+        return bad, h_end, h_mid
 
     def at_q(self, q: np.ndarray, margin: float, activation: float = np.inf) -> np.ndarray:
         return self._eval(None, margin, activation, q)[0]

@@ -43,9 +43,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 
-from policy.safety import gjk, kernels
+from policy.safety import kernels
 from policy.safety.barriers import MeshBarriers, SphereBarriers
 from policy.safety.config import FilterConfig
 from policy.safety.distance import Environment
@@ -62,6 +61,7 @@ logger = logging.getLogger(__name__)
 
 _NO_PAIRS = np.zeros(0, dtype=int)
 _NO_ERRORS = np.zeros(0)
+_NO_ROWS = np.zeros((0, N_JOINTS))
 _MAX_RESOLVES = 3  # re-solves that add dropped pairs
 _MAX_CORRECTIONS = 3  # re-solves with second-order corrected rows
 _CORRECTION_GAIN = 1.25  # over-correct a little: the error is measured at the previous dq
@@ -108,12 +108,15 @@ class SafetyFilter:
         m = self.config.joint_limit_margin_rad + _LIMIT_ROUNDING_RAD
         self._q_min = robot.q_min_rad + m
         self._q_max = robot.q_max_rad - m
+        self._part_names = tuple(self._barriers.names)
         if isinstance(self._barriers, MeshBarriers):
             self._lever = self._barriers.lever_bound_m
         else:
             self._lever = robot.lever_bound_m
         self._lever_max = self._lever.max(axis=1)
-        self._lambda_I = self.config.damping * np.eye(N_JOINTS)
+        cfg = self.config
+        head = [cfg.damping, cfg.margin_m, cfg.activation_distance_m, cfg.max_joint_step_rad]
+        self._params = np.array([*head, *self._q_min, *self._q_max])  # `gjk.front`
         self._n_prims = len(env)
         self._max_rows = 2 * self.config.max_constraints
         self._max_t2 = self.config.max_translation_m**2 * (1.0 + _SIZE_ROUNDING)
@@ -163,7 +166,7 @@ class SafetyFilter:
     @property
     def part_names(self) -> tuple[str, ...]:
         """The robot side of each pair: collision parts (mesh) or spheres."""
-        return tuple(self._barriers.names)
+        return self._part_names
 
     def closest_points(self, q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per robot part, its point closest to any primitive (P (parts, 3), base frame) and
@@ -195,28 +198,18 @@ class SafetyFilter:
         gripper = float(u[6]) if len(u) == 7 else None
         u6 = u[:6]
         cfg = self.config
-        # Squared norms are finite iff every entry is (an overflow is oversized anyway).
-        with np.errstate(over="ignore", invalid="ignore"):
-            q2, t2, r2 = float(q @ q), float(u6[:3] @ u6[:3]), float(u6[3:] @ u6[3:])
+        q2, t2, r2 = kernels.squared_norms(q, u6)  # finite iff every entry is
         finite = math.isfinite(q2) and math.isfinite(t2) and math.isfinite(r2)
         if not finite or (gripper is not None and not math.isfinite(gripper)):
             return self._stopped(t0, "non_finite_input", gripper)
         if t2 > self._max_t2 or r2 > self._max_r2:
             return self._stopped(t0, "oversized_input", gripper)
 
-        state = self.robot.evaluate(q)
-        J = state.J_tcp
-        H = J.T @ J + self._lambda_I
-        g = J.T @ u6
-        _, dq_nom, info = dposv(H, g)  # H is symmetric positive definite (damping > 0)
-        if info != 0:
-            return self._stopped(t0, "solver_failure", gripper)
-        step = cfg.max_joint_step_rad
-        lb = np.minimum(np.maximum(self._q_min - q, -step), step)
-        ub = np.minimum(np.maximum(self._q_max - q, -step), step)
-
         barriers = self._barriers
-        h, aux = barriers.at_state(state, cfg.margin_m, cfg.activation_distance_m)
+        fr = barriers.front(q, u6, self._params)
+        J, H, g, dq_nom, lb, ub, h = fr.J, fr.H, fr.g, fr.dq_nom, fr.lb, fr.ub, fr.h
+        if dq_nom is None:  # H is symmetric positive definite (damping > 0): never
+            return self._stopped(t0, "solver_failure", gripper)
         active = kernels.select_active(h, cfg.activation_distance_m, cfg.max_constraints)
 
         solve_us = 0.0
@@ -225,7 +218,7 @@ class SafetyFilter:
         corrections = 0
         for _ in range(_MAX_RESOLVES + _MAX_CORRECTIONS):
             status, reason = FilterStatus.SOLVED, ""
-            A = barriers.rows(state, aux, active)
+            A = barriers.rows(fr, active)
             # A pair already inside (h < 0) is asked to recover all of it, not a gamma
             # fraction (still a CBF condition): a start inside an obstacle gets out in a few
             # steps instead of approaching the boundary geometrically.
@@ -315,17 +308,14 @@ class SafetyFilter:
             h_new = self._barriers.at_q(q + dq, self.config.margin_m)
             bad = np.flatnonzero(h_new < np.minimum(h, 0.0))
             return bad, self._prediction_error(bad, h, dq, A, active, h_new[bad], 1.0)
-        if gjk.far_proof(h, self._lever, dq, self._n_prims):
+        m, tol = self.config.margin_m, self.config.midpoint_tolerance_m
+        n_bad, h_end, h_mid = self._barriers.check(q, dq, h, m, tol)
+        if n_bad == 0:
             return _NO_PAIRS, _NO_ERRORS
-        m = self.config.margin_m
-        h_end = self._barriers.at_q(q + dq, m, 0.0)
-        h_mid = self._barriers.at_q(q + 0.5 * dq, m, 0.0)
         floor = np.minimum(h, 0.0)
         bad_end = h_end < floor
-        bad_mid = h_mid < floor - self.config.midpoint_tolerance_m
+        bad_mid = h_mid < floor - tol
         bad = np.flatnonzero(bad_end | bad_mid)
-        if len(bad) == 0:
-            return _NO_PAIRS, _NO_ERRORS
         e_end = self._prediction_error(bad, h, dq, A, active, h_end[bad], 1.0)
         # A row lifted by e lifts the midpoint by ~e / 2: ask twice the midpoint's deficit.
         e_mid = self._prediction_error(bad, h, dq, A, active, h_mid[bad], 0.5) * 2.0
@@ -373,24 +363,23 @@ class SafetyFilter:
         solve_us: float,
         gripper: float | None,
     ) -> FilterResult:
-        diff = dq - dq_nom
-        gap = math.sqrt(float(diff @ diff))
-        if A is not None and lower is not None and len(A):
-            binding = A @ dq - lower <= 1e-6
-        else:
-            binding = np.zeros(len(active), dtype=bool)
+        if A is None or lower is None:
+            A, lower = _NO_ROWS, _NO_ERRORS
+        ee, ee_nom, gap, h_min, parts, prims, h_act, binding = kernels.summary(
+            J, dq, dq_nom, h, active, A, lower, self._n_prims, 1e-6
+        )
         return FilterResult(
             status=status,
             reason=reason,
             dq_safe=dq,
             dq_nominal=dq_nom,
-            ee_delta_safe=J @ dq,
-            ee_delta_nominal=J @ dq_nom,
+            ee_delta_safe=ee,
+            ee_delta_nominal=ee_nom,
             intervened=gap > self.config.intervention_tol_rad or status is not FilterStatus.SOLVED,
             intervention_rad=gap,
-            h_min_m=float(h.min()) if len(h) else float("inf"),
-            active_pairs=np.divmod(active, self._n_prims),
-            active_h_m=h[active],
+            h_min_m=h_min,
+            active_pairs=(parts, prims),
+            active_h_m=h_act,
             active_binding=binding,
             solve_time_us=solve_us,
             step_time_us=(time.perf_counter() - t0) * 1e6,

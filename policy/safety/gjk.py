@@ -500,3 +500,147 @@ def far_proof(h: np.ndarray, lever: np.ndarray, dq: np.ndarray, n_obstacles: int
             if not h[i * n_obstacles + k] > reach:
                 return False
     return True
+
+
+# -- the filter's step on the mesh model, compiled end to end -----------------------------
+
+
+@njit(cache=True)
+def _kinematics(q: np.ndarray, X: np.ndarray, T_j7_tcp: np.ndarray):
+    """Joint placements T (8, 4, 4), the TCP Jacobian J (6, 7) [v; w] at the TCP in base axes
+    (pinocchio's LOCAL_WORLD_ALIGNED), and the world-frame joint Jacobian parts Jv0 (3, 7)
+    (velocity of the point at the origin) and Jw (3, 7) (the joint axes)."""
+    T = joint_placements(q, X)
+    p_tcp = np.empty(3)
+    for r in range(3):
+        p_tcp[r] = T[7, r, 3]
+        for c in range(3):
+            p_tcp[r] += T[7, r, c] * T_j7_tcp[c, 3]
+    J = np.empty((6, 7))
+    Jv0, Jw = np.empty((3, 7)), np.empty((3, 7))
+    for j in range(7):
+        wx, wy, wz = T[j + 1, 0, 2], T[j + 1, 1, 2], T[j + 1, 2, 2]
+        px, py, pz = T[j + 1, 0, 3], T[j + 1, 1, 3], T[j + 1, 2, 3]
+        Jw[0, j], Jw[1, j], Jw[2, j] = wx, wy, wz
+        Jv0[0, j], Jv0[1, j], Jv0[2, j] = py * wz - pz * wy, pz * wx - px * wz, px * wy - py * wx
+        dx, dy, dz = p_tcp[0] - px, p_tcp[1] - py, p_tcp[2] - pz
+        J[0, j], J[1, j], J[2, j] = wy * dz - wz * dy, wz * dx - wx * dz, wx * dy - wy * dx
+        J[3, j], J[4, j], J[5, j] = wx, wy, wz
+    return T, J, Jv0, Jw
+
+
+@njit(cache=True)
+def _cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
+    """x = H^-1 g for a symmetric positive definite H (False if it is not)."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = H[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return np.zeros(n), False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = g[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x, True
+
+
+@njit(cache=True)
+def front(
+    q: np.ndarray,
+    u: np.ndarray,
+    X: np.ndarray,
+    T_j7_tcp: np.ndarray,
+    pf: np.ndarray,
+    pi: np.ndarray,
+    verts: np.ndarray,
+    obs_kind: np.ndarray,
+    obs_geom: np.ndarray,
+    params: np.ndarray,
+):
+    """Everything the QP of one step needs, at q for the command u (6,): kinematics, the
+    objective H = J^T J + lambda I and g = J^T u, the nominal step H^-1 g, the joint-step
+    bounds, and the barriers of every pair. params = (damping, margin, activation, max joint
+    step, q_min (7), q_max (7))."""
+    T, J, Jv0, Jw = _kinematics(q, X, T_j7_tcp)
+    lam, margin, activation, step = params[0], params[1], params[2], params[3]
+    H = np.empty((7, 7))
+    g = np.empty(7)
+    for i in range(7):
+        g[i] = 0.0
+        for r in range(6):
+            g[i] += J[r, i] * u[r]
+        for j in range(7):
+            s = 0.0
+            for r in range(6):
+                s += J[r, i] * J[r, j]
+            H[i, j] = s + (lam if i == j else 0.0)
+    dq_nom, ok = _cholesky_solve(H, g)
+    lb, ub = np.empty(7), np.empty(7)
+    for j in range(7):
+        lb[j] = min(max(params[4 + j] - q[j], -step), step)
+        ub[j] = min(max(params[11 + j] - q[j], -step), step)
+    n = pi.shape[0] * obs_kind.shape[0]
+    h, pts, nrm = np.empty(n), np.zeros((n, 3)), np.zeros((n, 3))
+    status = np.zeros(n, dtype=np.int64)
+    _barriers(T, pf, pi, verts, obs_kind, obs_geom, margin, activation, h, pts, nrm, status)
+    touching = 0
+    for p in range(n):
+        touching += status[p] == TOUCHING
+    return T, J, Jv0, Jw, H, g, dq_nom, ok, lb, ub, h, pts, nrm, status, touching
+
+
+@njit(cache=True)
+def check_step(
+    q: np.ndarray,
+    dq: np.ndarray,
+    h: np.ndarray,
+    lever: np.ndarray,
+    X: np.ndarray,
+    pf: np.ndarray,
+    pi: np.ndarray,
+    verts: np.ndarray,
+    obs_kind: np.ndarray,
+    obs_geom: np.ndarray,
+    margin: float,
+    mid_tol: float,
+):
+    """The exact check of a step (`SafetyFilter._violations`): h at q + dq and at q + dq / 2
+    (pairs whose broad-phase bound is >= 0 left at it), the number of pairs breaking
+    invariance (at the end: h_end < min(h, 0); at the midpoint, by more than mid_tol) and
+    whether a pair touched (then the caller measures it with coal). Nothing is evaluated
+    when `far_proof` shows no pair can be reached."""
+    n = h.shape[0]
+    P = obs_kind.shape[0]
+    if far_proof(h, lever, dq, P):
+        return 0, h, h, False
+    h_end, h_mid = np.empty(n), np.empty(n)
+    pts, nrm = np.zeros((n, 3)), np.zeros((n, 3))
+    st_end, st_mid = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    qe, qm = q + dq, q + 0.5 * dq
+    _barriers(joint_placements(qe, X), pf, pi, verts, obs_kind, obs_geom, margin, 0.0,
+              h_end, pts, nrm, st_end)  # fmt: skip
+    _barriers(joint_placements(qm, X), pf, pi, verts, obs_kind, obs_geom, margin, 0.0,
+              h_mid, pts, nrm, st_mid)  # fmt: skip
+    bad, touching = 0, False
+    for p in range(n):
+        floor = min(h[p], 0.0)
+        touching |= st_end[p] == TOUCHING or st_mid[p] == TOUCHING
+        if h_end[p] < floor or h_mid[p] < floor - mid_tol:
+            bad += 1
+    return bad, h_end, h_mid, touching

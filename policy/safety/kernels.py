@@ -249,3 +249,50 @@ def invariance_proved(
             if not is_row[p] and not h[p] > reach:
                 return False
     return True
+
+
+@njit(cache=True)
+def squared_norms(q: np.ndarray, u: np.ndarray) -> tuple[float, float, float]:
+    """|q|^2, |u[:3]|^2, |u[3:6]|^2: finite iff every entry is (an overflow is oversized)."""
+    q2, t2, r2 = 0.0, 0.0, 0.0
+    for v in q:
+        q2 += v * v
+    for a in range(3):
+        t2 += u[a] * u[a]
+        r2 += u[3 + a] * u[3 + a]
+    return q2, t2, r2
+
+
+@njit(cache=True)
+def summary(
+    J: np.ndarray,
+    dq: np.ndarray,
+    dq_nom: np.ndarray,
+    h: np.ndarray,
+    active: np.ndarray,
+    A: np.ndarray,
+    lower: np.ndarray,
+    n_prims: int,
+    binding_tol: float,
+):
+    """A step's result in one pass: J dq, J dq_nom, |dq - dq_nom|, min h, the active pairs
+    (robot part, primitive), their h and whether each row binds (A dq - lower <= tol)."""
+    ee, ee_nom = J @ dq, J @ dq_nom
+    gap = 0.0
+    for j in range(dq.shape[0]):
+        gap += (dq[j] - dq_nom[j]) ** 2
+    h_min = np.inf
+    for p in range(h.shape[0]):
+        h_min = min(h_min, h[p])
+    m = active.shape[0]
+    parts, prims = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    h_act, binding = np.empty(m), np.zeros(m, dtype=np.bool_)
+    for r in range(m):
+        parts[r], prims[r] = active[r] // n_prims, active[r] % n_prims
+        h_act[r] = h[active[r]]
+        if r < A.shape[0]:
+            s = 0.0
+            for j in range(dq.shape[0]):
+                s += A[r, j] * dq[j]
+            binding[r] = s - lower[r] <= binding_tol
+    return ee, ee_nom, np.sqrt(gap), h_min, parts, prims, h_act, binding

@@ -13,6 +13,7 @@ from studio.errors import StudioError
 BENCHES: dict[str, str] = {
     "sim": "studio.sim.bench:bench_sim",
     "filter": "policy.safety.bench:bench_filter",
+    "safety": "studio.eval.adversarial:bench_safety",
     "teleop": "studio.teleop.bench:bench_teleop",
     "record": "recorder.bench:bench_record",
     "policy": "policy.bench:bench_policy",

@@ -10,9 +10,9 @@ import pytest
 from policy.safety import workcells as wc
 from studio.eval import protocol as P  # noqa: N812
 from studio.eval.protocol import TrialSpec, run_trial
+from studio.eval.stats import wilson
 from studio.sim.clearance import Clearance
 from studio.sim.guard import scenario_filter
-from studio.eval.stats import wilson
 from studio.sim.scene import World, WorldConfig
 
 
