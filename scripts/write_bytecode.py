@@ -48,3 +48,11 @@ for name in DEFERRED:
     importlib.import_module(name)
 # ... and loading its model imports what transformers holds back until a model needs it.
 policy.backbones._minilm().encode(["Pick the hot water bottle"])
+
+# The safety filter's numba kernels compile on first use (~30 s) and cache next to their module:
+# one step of each model here, so the tests' processes read them instead of compiling twice.
+from policy.safety.filter import SafetyFilter  # noqa: E402
+
+for geometry in ("mesh", "spheres"):
+    guard = SafetyFilter.for_scenario("mirror", mirror_present=True, geometry=geometry)
+    guard.step(guard.home_q, [0.03, 0.0, -0.01, 0.0, 0.0, 0.0])

@@ -1,6 +1,6 @@
 """The filter under attack, measured by the simulator (`safenight bench safety`, and CI's test).
 
-Closed loop `q += dq_safe` from random configurations where the real arm is clear, with four
+Closed loop `q += dq_safe` from random configurations in the filter's safe set, with four
 kinds of adversarial command per episode: steer the TCP to a point inside an obstacle; push at
 full size in one direction; random 6-D commands at full size; press down and slide sideways.
 At every step's end and at its midpoint q + dq / 2, with a random finger opening, MuJoCo
@@ -106,8 +106,12 @@ def _commands(
 def _safe_start(
     rng: np.random.Generator, f: SafetyFilter, clearance: Clearance, world: World
 ) -> np.ndarray:
+    """A start in the filter's safe set (the premise of forward invariance: every part of its
+    model clear, the fingers' whole sweep included) where MuJoCo finds the arm clear too."""
     for _ in range(1000):
         q = np.clip(world.home_q + rng.normal(0.0, 0.35, 7), f.robot.q_min_rad, f.robot.q_max_rad)
+        if f.barrier_values(q).min() < 0.0:
+            continue
         if clearance.at_configuration(world.data, q, FINGER_OPEN_M).depth_m < 0:
             return q
     raise RuntimeError("no configuration clear of the obstacles was found")
