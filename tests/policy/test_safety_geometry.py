@@ -230,3 +230,46 @@ def test_a_kinematic_state_is_not_changed_by_the_next_evaluation(stick):
 def test_sphere_centres_from_forward_kinematics_match_the_full_evaluation(stick, frac):
     q = _q(stick, frac)
     np.testing.assert_array_equal(stick.sphere_centers(q), stick.evaluate(q).centers_base_m)
+
+
+@pytest.mark.parametrize("ee", ["gripper", "scoop", "stick"])
+def test_mesh_distances_agree_with_coal(ee):
+    """The compiled GJK (`gjk.py`) against coal's GJK/EPA, an independent implementation, on
+    random configurations: every (part, box / cylinder obstacle) pair, inside or out."""
+    import coal
+
+    from policy.safety.barriers import MeshBarriers
+    from policy.safety.workcells import workcell
+
+    prims = [
+        *workcell("hot_cold", distractor_present=True).primitives,
+        Box.at("block", translation(0.45, 0.1, 0.3), (0.05, 0.1, 0.02)),
+        Cylinder.at("post", translation(0.3, -0.2, 0.4), 0.05, 0.1),
+    ]
+    robot = PandaKinematics.for_end_effector(ee)
+    env = Environment(prims)
+    mesh = MeshBarriers(robot, env)
+    rng = np.random.default_rng(3)
+    worst, pairs = 0.0, 0
+    for _ in range(60):
+        q = rng.uniform(robot.q_min_rad, robot.q_max_rad)
+        d = mesh.witnesses(q)[0]
+        T = robot.joint_placements(q)
+        for i, part in enumerate(mesh.parts):
+            M = T[part.joint] @ part.T_joint_part
+            for k, p in enumerate(env.primitives):
+                if isinstance(p, HalfSpace):
+                    continue
+                res = coal.DistanceResult()
+                ref = coal.distance(
+                    mesh._shape("part", i),
+                    coal.Transform3s(M[:3, :3], M[:3, 3]),
+                    mesh._shape("obstacle", k),
+                    coal.Transform3s(p.T[:3, :3], p.T[:3, 3]),
+                    coal.DistanceRequest(),
+                    res,
+                )
+                worst = max(worst, abs(ref - d[i, k]))
+                pairs += 1
+    assert pairs >= 60 * len(mesh.parts) * 3
+    assert worst < 5e-6, f"GJK and coal differ by {worst * 1e6:.2f} um"
