@@ -7,21 +7,26 @@ At each control step, given the measured joints q and the policy's EE delta u_vl
               s.t.  grad h_k(q)^T dq + gamma h_k(q) >= 0      for every active pair k
                     q_min <= q + dq <= q_max,  |dq_j| <= max_joint_step
 
-J is the TCP's 6x7 geometric Jacobian (`kinematics`), h_k = d(sphere, primitive) - margin
-(`distance`). The gripper command (u_vla[6], if given) is decoupled and passes through.
+J is the TCP's 6x7 geometric Jacobian, h_k = d(part, primitive) - margin with d the exact
+distance between one of the robot's own collision parts (the URDF's collision hulls, the
+fingers' sweep, the tool's shapes: `collision`, `gjk`) and one obstacle; `geometry="spheres"`
+keeps the paper's collision-sphere model for comparison (`barriers`). A pair already inside
+(h_k < 0) is asked for its whole depth, grad h_k^T dq >= -h_k, rather than a gamma fraction.
+The gripper command (u_vla[6], if given) is decoupled and passes through.
 
-One row per (sphere, primitive) pair instead of the paper's single h_col = min_k h_k: the safe
+One row per (part, primitive) pair instead of the paper's single h_col = min_k h_k: the safe
 set {min_k h_k >= 0} = {h_k >= 0 for all k} is the same, but each h_k is smooth where the min
 switches pairs and is not. Only pairs closer than `activation_distance_m` become rows.
 
-Exact check of every step: the rows are a linearisation, so the step is verified on the true
-geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not (skipped when bounds
-prove it, see `_violations`). A dropped pair that fails is added as a row and the QP re-solved;
-a row broken by the curvature of h(q) is tightened by its measured error e = h + A dq - h(q + dq)
-and the QP re-solved (a second-order correction, reason "corrected"; without it the arm halts on
-a curved boundary, since halving a step on a binding row quarters the error but leaves it
-negative); failing that the step shrinks by halving (reason "backtracked"). Hence no step ever
-ends with a sphere inside a primitive, and a sphere already inside never goes deeper.
+Exact check of every step: the rows are a linearisation, so the step is verified on the exact
+geometry -- h_k(q + dq) >= min(h_k(q), 0) for *every* pair, active or not, and (mesh) the same
+at the midpoint q + dq / 2 within `midpoint_tolerance_m` (skipped when bounds prove it, see
+`_violations`). A dropped pair that fails is added as a row and the QP re-solved; a row broken
+by the curvature of h(q) is tightened by its measured error e = h + A dq - h(q + dq) and the QP
+re-solved (a second-order correction, reason "corrected"; without it the arm halts on a curved
+boundary, since halving a step on a binding row quarters the error but leaves it negative);
+failing that the step shrinks by halving (reason "backtracked"). Hence no step ever ends with a
+part inside a primitive, and a part already inside never goes deeper.
 
 Fast path: the nominal step dq_nominal = (J^T J + lambda I)^-1 J^T u_vla is the unconstrained
 optimum; when it satisfies every row it *is* the solution and no solver runs (it is returned

@@ -24,7 +24,9 @@ class FilterStatus(str, Enum):
 
 @dataclass(frozen=True)
 class ActiveConstraint:
-    """One CBF row: sphere vs primitive, its h [m] at q, and whether it binds at dq_safe."""
+    """One CBF row: robot part (a collision part, or a sphere of the sphere model) vs
+    primitive, its h [m] at q, and whether it binds at dq_safe. `sphere` keeps its name from
+    the sphere model for the readers of older results."""
 
     sphere: str
     primitive: str
@@ -35,7 +37,8 @@ class ActiveConstraint:
 @dataclass(frozen=True)
 class FilterResult:
     """One step. Arrays: dq_* (7,) [rad], ee_delta_* (6,) [m, rad] in the base frame,
-    active_pairs: (sphere indices (m,), primitive indices (m,)), active_h_m (m,) [m] at q,
+    active_pairs: (part indices (m,) into `sphere_names`, primitive indices (m,)), active_h_m
+    (m,) [m] at q,
     active_binding (m,): the row holds with equality at dq_safe."""
 
     status: FilterStatus
