@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import sqlite3
 import threading
 from collections.abc import Iterable
@@ -186,11 +187,21 @@ class Catalog:
 
     def set_trim(self, ref: str, start_s: float | None, end_s: float | None) -> EpisodeRow:
         row = self.get(ref)
+        accepted = "accepted: 0 <= start < end <= duration"
+        for name, v in (("start", start_s), ("end", end_s)):
+            if v is not None and not (math.isfinite(v) and v >= 0.0):
+                raise CatalogError(f"trim {name} {v} s is not a time in the episode; {accepted}")
         if start_s is not None and start_s >= row.duration_s:
             raise CatalogError(
                 f"trim start {start_s} s is past the end of {row.episode_id} "
-                f"({row.duration_s:.3f} s); accepted: 0 <= start < end <= duration"
+                f"({row.duration_s:.3f} s); {accepted}"
             )
+        if end_s is not None and end_s > row.duration_s + 1e-9:
+            raise CatalogError(
+                f"trim end {end_s} s is past the end of {row.episode_id} "
+                f"({row.duration_s:.3f} s); {accepted}"
+            )
+
         labels = self._labels(row).touched(trim_start_s=start_s, trim_end_s=end_s)
         return self._store_labels(row, labels)
 

@@ -21,6 +21,7 @@ from recorder.catalog import EpisodeRow
 from recorder.export.lerobot import ExportConfig, export_lerobot
 from studio.app.control import Control, from_client, set_value
 from studio.app.episode_view import EpisodeView
+from studio.app.fields import plain
 from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir, clean_text
@@ -44,8 +45,8 @@ def table(rows: list[EpisodeRow]) -> str:
     lines = ["| episode | scenario | prompt | s | label | operator |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r.episode_id[-6:]} | {r.scenario} | {r.prompt[:28]} | {r.duration_s:.1f} | "
-            f"{r.label} | {r.operator[:12]} |"
+            f"| {r.episode_id[-6:]} | {r.scenario} | {plain(r.prompt[:28])} | {r.duration_s:.1f} | "
+            f"{r.label} | {plain(r.operator[:12])} |"
         )
     return "\n".join(lines)
 
@@ -168,7 +169,7 @@ class DatasetTab:
         return self.dataset.set_prompt(ref, self.prompt.value)
 
     def _write_trim(self, ref: str) -> EpisodeRow:
-        s, e = float(self.trim_start.value), float(self.trim_end.value)
+        s, e = float(self.trim_start.value), float(self.trim_end.value)  # checked by the catalog
         return self.dataset.trim(ref, s if s > 0 else None, e if e > 0 else None)
 
     def _edited(self, result: object, title: str) -> None:
@@ -205,7 +206,8 @@ class DatasetTab:
         rates = {k.rsplit("/", 1)[-1]: v for k, v in row.messages.items() if "joint" in k}
         self.details.content = (
             f"**{row.episode_id}** · {row.scenario}/{row.variant} · {row.lighting} · "
-            f"*{row.prompt}*  \nlabel **{row.label}** · trim {trim} · note: {row.note or '-'}  \n"
+            f"*{plain(row.prompt)}*  \nlabel **{row.label}** · trim {trim} · "
+            f"note: {plain(row.note) if row.note else '-'}  \n"
             f"messages: {rates}"
         )
 

@@ -55,7 +55,9 @@ class PhysicsThread(threading.Thread):
             self.recording.end(keep=True)
             try:
                 world = World(req.world)
-            except StudioError as exc:
+            except Exception as exc:  # one bad request must not stop the bench for everyone
+                if not isinstance(exc, StudioError):
+                    log.exception("building the world %s failed", req.world)
                 self.state.notify("Scenario not changed", str(exc))
             else:
                 self.world, self.session = world, TeleopSession(world)

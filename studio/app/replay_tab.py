@@ -28,6 +28,7 @@ import viser
 
 from recorder import Recorder, RecorderConfig
 from studio.app.control import Control, from_client, set_value
+from studio.app.fields import CheckedNumber
 from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir
@@ -35,7 +36,7 @@ from studio.app.replay_view import ReplaySide
 from studio.app.state import StudioState
 from studio.app.training import finished_runs
 from studio.sim.scenarios import REGISTRY
-from studio.sim.scene import LIGHTINGS, WorldConfig
+from studio.sim.scene import LIGHTINGS, SEED_MAX, WorldConfig
 
 log = logging.getLogger(__name__)
 NONE = "(none)"
@@ -72,7 +73,14 @@ class ReplayTab:
         with gui.add_folder("Conditions"):
             self.scenario = gui.add_dropdown("Scenario", sorted(REGISTRY), initial_value="mirror")
             self.variant = gui.add_dropdown("Variant", REGISTRY["mirror"].variants)
-            self.seed = gui.add_number("Seed", initial_value=0, step=1)
+            seed = gui.add_number("Seed", initial_value=0, step=1, min=0, max=SEED_MAX)
+            self.seed = CheckedNumber(
+                seed,
+                what="Seed",
+                lo=0,
+                hi=SEED_MAX,
+                notify=lambda t, m, c: self.state.notify(t, m, client_id=c),
+            )
             self.lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value="normal")
         self.run_btn = gui.add_button("Run side by side", icon=viser.Icon.PLAYER_PLAY)
         self.stop_btn = gui.add_button("Stop", disabled=True, icon=viser.Icon.PLAYER_STOP)
@@ -115,7 +123,7 @@ class ReplayTab:
             cls = REGISTRY[self.scenario.value]
             variant = self.variant.value if self.variant.value in cls.variants else None
             cfg = WorldConfig(
-                cls.name, seed=int(self.seed.value), variant=variant, lighting=self.lighting.value
+                cls.name, seed=self.seed.value, variant=variant, lighting=self.lighting.value
             )
             filters = {s: bool(self.filter_on[s].value) for s in runs}
             self._cancel.clear()

@@ -18,13 +18,14 @@ import viser.transforms as vtf
 
 from studio.app.assets import legend_html
 from studio.app.control import Control, set_value
+from studio.app.fields import CheckedNumber
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import clean_text
 from studio.app.state import StudioState
 from studio.app.streaming import LiveFrame
 from studio.errors import StudioError
 from studio.sim.scenarios import REGISTRY
-from studio.sim.scene import LIGHTINGS, MASTER_BASE_M, World, WorldConfig
+from studio.sim.scene import LIGHTINGS, MASTER_BASE_M, SEED_MAX, World, WorldConfig
 from studio.sim.sensors import DEPTH_CLIP_M, CameraModel
 
 DRAWN = "(drawn by seed)"
@@ -59,7 +60,10 @@ class TeleopTab:
             self.variant = gui.add_dropdown("Variant", cls.variants)
             self.prompt = gui.add_dropdown("Prompt", (DRAWN, *cls.prompts), initial_value=DRAWN)
             self.lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value=cfg.lighting)
-            self.seed = gui.add_number("Seed", initial_value=cfg.seed, step=1)
+            seed = gui.add_number("Seed", initial_value=cfg.seed, step=1, min=0, max=SEED_MAX)
+            self.seed = CheckedNumber(
+                seed, what="Seed", lo=0, hi=SEED_MAX, notify=self._notify_client
+            )
             self.reset = gui.add_button("Reset with a new seed", icon=viser.Icon.REFRESH)
         with gui.add_folder("Operate"):
             self.operator = gui.add_text("Operator", initial_value="operator")
@@ -116,7 +120,7 @@ class TeleopTab:
         @self.reset.on_click
         def _(e: Any) -> None:
             if allowed(e):
-                set_value(self.seed, int(self.seed.value) + 1)
+                self.seed.set((self.seed.value + 1) % (SEED_MAX + 1))
                 self._request_world()
 
         @self.gizmo.on_update
@@ -177,6 +181,9 @@ class TeleopTab:
             for s, q in zip(self.joints, self._master_q, strict=True):
                 set_value(s, round(float(q), 2))  # server-side: fires no request
 
+    def _notify_client(self, title: str, body: str, client_id: Any) -> None:
+        self.state.notify(title, body, client_id=client_id)
+
     def _request_world(self) -> None:
         prompt = None if self.prompt.value == DRAWN else self.prompt.value
         cls = REGISTRY[self.scenario.value]
@@ -186,7 +193,7 @@ class TeleopTab:
         self.state.request_world(
             WorldConfig(
                 cls.name,
-                seed=int(self.seed.value),
+                seed=self.seed.value,
                 variant=variant,
                 prompt=prompt,
                 lighting=self.lighting.value,

@@ -47,6 +47,9 @@ RGBD_CAMERA = CameraMount("rgbd_camera", (1.02, -0.62, 0.78), (0.46, 0.02, 0.17)
 THERMAL_CAMERA = CameraMount("thermal_camera", (0.99, -0.52, 0.81), (0.46, 0.02, 0.17), 43.5)
 
 
+SEED_MAX = 2**31 - 1  # seeds a layout; what every client's page and every file can carry
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     scenario: str
@@ -58,6 +61,13 @@ class WorldConfig:
     swap: bool = False  # the layout's two targets trade roles (`Scenario.swap`, hot_cold only)
 
     def __post_init__(self) -> None:
+        seed = self.seed
+        if (
+            isinstance(seed, bool)
+            or not isinstance(seed, int | np.integer)
+            or not (0 <= seed <= SEED_MAX)
+        ):
+            raise StudioError(f"Seed must be a whole number from 0 to {SEED_MAX}, got {seed!r}")
         if self.lighting not in LIGHTINGS:
             raise StudioError(f"Unknown lighting {self.lighting!r}; available: {list(LIGHTINGS)}")
         if self.thermal_gain not in GAINS:

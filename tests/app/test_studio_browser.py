@@ -221,6 +221,32 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     screenshot(page, "replay")
 
 
+def test_no_number_typed_as_a_seed_stops_the_studio_for_anyone(
+    page: object, browser: object, studio: Studio
+) -> None:
+    """Seed -7 then Reset once killed the physics thread; a 20-digit seed once broke every
+    websocket. Typed values outside 0..2^31-1 are clamped by the page or refused by the
+    server, and a second client still gets a working page."""
+    tab(page, "Teleop")
+    seed = page.get_by_label("Seed").first  # type: ignore[attr-defined]
+    reset = page.get_by_role("button", name="Reset with a new seed")  # type: ignore[attr-defined]
+    for bad in ("-7", "99999999999999999999", "1e30"):
+        seed.fill(bad)
+        seed.press("Tab")
+        reset.click()
+        time.sleep(1.0)
+        value = float(seed.input_value())
+        assert 0 <= value <= 2**31 - 1 and value == int(value), value
+    other = browser.new_page()  # type: ignore[attr-defined]
+    try:
+        other.set_default_timeout(T_UI)
+        other.goto(studio.url)
+        other.get_by_text("sim t").first.wait_for()
+        assert studio.proc.poll() is None
+    finally:
+        other.close()
+
+
 def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     page: object, browser: object, studio: Studio, data: Path
 ) -> None:

@@ -122,6 +122,12 @@ def test_bad_label_and_trim_values_are_refused(root: Path, make_episode: MakeEpi
             ds.trim(ep.episode_id, 0.4, 0.2)
         with pytest.raises(CatalogError, match="past the end"):
             ds.trim(ep.episode_id, 3.0, None)
+        with pytest.raises(CatalogError, match="trim end 99999.0 s is past the end"):
+            ds.trim(ep.episode_id, None, 99999.0)
+        for bad in (float("nan"), float("inf"), -1.0):
+            with pytest.raises(CatalogError, match="accepted: 0 <= start < end <= duration"):
+                ds.trim(ep.episode_id, bad, None)
+        assert ds.catalog.get(ep.episode_id).trim_end_s is None  # nothing was written
         with pytest.raises(ValueError, match="'maybe'"):
             ds.catalog.set_label(ep.episode_id, "maybe")
 
