@@ -73,7 +73,7 @@ class ReplayTab:
         with gui.add_folder("Conditions"):
             self.scenario = gui.add_dropdown("Scenario", sorted(REGISTRY), initial_value="mirror")
             self.variant = gui.add_dropdown("Variant", REGISTRY["mirror"].variants)
-            seed = gui.add_number("Seed", initial_value=0, step=1, min=0, max=SEED_MAX)
+            seed = gui.add_number("Seed", initial_value=0, step=1)
             self.seed = CheckedNumber(
                 seed,
                 what="Seed",

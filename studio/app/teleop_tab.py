@@ -60,7 +60,7 @@ class TeleopTab:
             self.variant = gui.add_dropdown("Variant", cls.variants)
             self.prompt = gui.add_dropdown("Prompt", (DRAWN, *cls.prompts), initial_value=DRAWN)
             self.lighting = gui.add_dropdown("Lighting", LIGHTINGS, initial_value=cfg.lighting)
-            seed = gui.add_number("Seed", initial_value=cfg.seed, step=1, min=0, max=SEED_MAX)
+            seed = gui.add_number("Seed", initial_value=cfg.seed, step=1)
             self.seed = CheckedNumber(
                 seed, what="Seed", lo=0, hi=SEED_MAX, notify=self._notify_client
             )

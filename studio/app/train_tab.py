@@ -15,6 +15,7 @@ import viser
 
 from recorder import Dataset
 from studio.app.control import Control, set_value
+from studio.app.fields import CheckedNumber, plain
 from studio.app.jobs import Worker
 from studio.app.paths import DataDir
 from studio.app.state import StudioState
@@ -25,6 +26,7 @@ from studio.sim.scenarios import REGISTRY
 
 log = logging.getLogger(__name__)
 ANY = "any"
+MAX_STEPS = 100_000
 LABEL_CHOICES = {"success": ("success",), "success + unlabelled": ("success", "unlabelled")}
 LABEL_CHOICES["all"] = ("success", "failure", "unlabelled")
 
@@ -43,7 +45,14 @@ class TrainTab:
         self.scenario = gui.add_dropdown("Scenario", (ANY, *sorted(REGISTRY)), initial_value=ANY)
         self.variant = gui.add_dropdown("Variant", VARIANTS, initial_value="rgbtd")
         self.preset = gui.add_dropdown("Preset", PRESETS, initial_value="cpu")
-        self.steps = gui.add_number("Steps", initial_value=300, min=1, max=100_000, step=1)
+        # No min / max in the page: it would clamp a typed value silently; refused here instead.
+        self.steps = CheckedNumber(
+            gui.add_number("Steps", initial_value=300, step=1),
+            what="Steps",
+            lo=1,
+            hi=MAX_STEPS,
+            notify=lambda t, m, c: self.state.notify(t, m, client_id=c),
+        )
         self.name = gui.add_text("Run name", initial_value="run1")
         self.plan = gui.add_markdown(self._plan_text())
         self.start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
@@ -62,13 +71,20 @@ class TrainTab:
     def _plan_text(self) -> str:
         """What *Start training* will launch, as the server sees the inputs now."""
         return (
-            f"Next run **{self.name.value}**: episodes {self.labels.value}, scenario "
+            f"Next run **{plain(self.name.value)}**: episodes {self.labels.value}, scenario "
             f"{self.scenario.value}, {self.variant.value}, {self.preset.value}, "
-            f"{int(self.steps.value)} steps"
+            f"{self.steps.value} steps"
         )
 
     def _wire(self) -> None:
-        inputs = (self.labels, self.scenario, self.variant, self.preset, self.steps, self.name)
+        inputs = (
+            self.labels,
+            self.scenario,
+            self.variant,
+            self.preset,
+            self.steps.handle,
+            self.name,
+        )
         for handle in inputs:
             handle.on_update(lambda _: setattr(self.plan, "content", self._plan_text()))
 
@@ -98,7 +114,7 @@ class TrainTab:
                 self.scenario.value,
                 self.variant.value,
                 self.preset.value,
-                int(self.steps.value),
+                self.steps.value,
             )
             self.start.disabled = True
             self.worker.submit(
