@@ -39,6 +39,7 @@ LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 # "off" hides the 3D view: a browser without a GPU then spends its frames on the panes.
 VIEWS = ("live", "episode", "replay", "off")
 HIDES_BENCH = ("episode", "replay")
+NOTICE_REPEAT_S = 3.0  # an identical message within this long is not shown again
 
 
 class StudioServer:
@@ -83,6 +84,7 @@ class StudioServer:
         self.physics = PhysicsThread(self.state, cfg, self.recording)
         gui = self.server.gui
         self.status = gui.add_markdown("starting...")
+        self._shown: dict[tuple[str, str, int | None], float] = {}
         self.control_md = gui.add_markdown("")
         self.take = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self.view = gui.add_dropdown("3D view", VIEWS, initial_value="live")
@@ -172,8 +174,14 @@ class StudioServer:
 
     def poll(self) -> None:
         """(main thread) notifications, status bar, dataset refresh, job progress."""
+        now = time.monotonic()
+        self._shown = {k: t for k, t in self._shown.items() if now - t < NOTICE_REPEAT_S}
         while not self.state.notices.empty():
             n = self.state.notices.get_nowait()
+            key = (n.title, n.body, n.client_id)
+            if key in self._shown:  # the same message again (a refused drag sends many): once
+                continue
+            self._shown[key] = now
             notify(self.server, n.title, n.body, client_id=n.client_id, color=n.color)
         self.status.content = self._status_line()
         if self.state.dataset_changed.is_set():
