@@ -31,7 +31,7 @@ from numba import njit
 
 from policy.safety.kernels import BOX as OBS_BOX
 from policy.safety.kernels import HALFSPACE as OBS_HALFSPACE
-from policy.safety.kernels import _sd
+from policy.safety.kernels import _sd, point_row
 
 FAR, EXACT, TOUCHING = 0, 1, 2
 CONVEX, BOX, CYLINDER = 0, 1, 2
@@ -471,19 +471,7 @@ def witness_rows(
     A = np.zeros((m, Jv0.shape[1]))
     for r in range(m):
         f = flat_pairs[r]
-        c, n = pts[f], nrm[f]
-        cx = c[1] * n[2] - c[2] * n[1]
-        cy = c[2] * n[0] - c[0] * n[2]
-        cz = c[0] * n[1] - c[1] * n[0]
-        for j in range(pi[f // n_obstacles, PI_JOINT]):
-            A[r, j] = (
-                n[0] * Jv0[0, j]
-                + n[1] * Jv0[1, j]
-                + n[2] * Jv0[2, j]
-                + cx * Jw[0, j]
-                + cy * Jw[1, j]
-                + cz * Jw[2, j]
-            )
+        point_row(pts[f], nrm[f], Jv0, Jw, pi[f // n_obstacles, PI_JOINT], A, r)
     return A
 
 

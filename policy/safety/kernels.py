@@ -158,19 +158,34 @@ def cbf_rows(
         i = flat_pairs[r] // P
         c = centers[i]
         _gradient(c, kind, geom, flat_pairs[r] % P, n)
-        cx = c[1] * n[2] - c[2] * n[1]
-        cy = c[2] * n[0] - c[0] * n[2]
-        cz = c[0] * n[1] - c[1] * n[0]
-        for j in range(sphere_joint[i]):
-            A[r, j] = (
-                n[0] * Jv0[0, j]
-                + n[1] * Jv0[1, j]
-                + n[2] * Jv0[2, j]
-                + cx * Jw[0, j]
-                + cy * Jw[1, j]
-                + cz * Jw[2, j]
-            )
+        point_row(c, n, Jv0, Jw, sphere_joint[i], A, r)
     return A
+
+
+@njit(cache=True, inline="always")
+def point_row(
+    c: np.ndarray,
+    n: np.ndarray,
+    Jv0: np.ndarray,
+    Jw: np.ndarray,
+    n_joints: int,
+    A: np.ndarray,
+    r: int,
+) -> None:
+    """A[r, :n_joints] = n^T J_c for the point c moved by the first n_joints joints:
+    n^T Jv0 + (c x n)^T Jw (the velocity of c per unit joint rate is v0_j + w_j x c)."""
+    cx = c[1] * n[2] - c[2] * n[1]
+    cy = c[2] * n[0] - c[0] * n[2]
+    cz = c[0] * n[1] - c[1] * n[0]
+    for j in range(n_joints):
+        A[r, j] = (
+            n[0] * Jv0[0, j]
+            + n[1] * Jv0[1, j]
+            + n[2] * Jv0[2, j]
+            + cx * Jw[0, j]
+            + cy * Jw[1, j]
+            + cz * Jw[2, j]
+        )
 
 
 @njit(cache=True)
