@@ -117,19 +117,13 @@ class MeshBarriers:
     def __len__(self) -> int:
         return len(self.names)
 
-    def _eval(self, T: np.ndarray | None, margin: float, activation: float, q=None):
+    def _eval(self, q: np.ndarray, margin: float, activation: float):
         p, env = self.packed, self.env
-        if T is None:
-            out = gjk.barriers_at_q(
-                q, self._X, p.pf, p.pi, p.verts, env.kind, env.geom, margin, activation
-            )
-        else:
-            out = gjk.barriers(T, p.pf, p.pi, p.verts, env.kind, env.geom, margin, activation)
-        h, pts, nrm, status = out
+        h, pts, nrm, status = gjk.barriers_at_q(
+            q, self._X, p.pf, p.pi, p.verts, env.kind, env.geom, margin, activation
+        )
         if status.max(initial=0) == gjk.TOUCHING:
-            if T is None:
-                T = gjk.joint_placements(q, self._X)
-            self._touching(T, status, margin, h, pts, nrm)
+            self._touching(gjk.joint_placements(q, self._X), status, margin, h, pts, nrm)
         return h, pts, nrm
 
     def _touching(self, T, status, margin, h, pts, nrm) -> None:
@@ -171,11 +165,11 @@ class MeshBarriers:
         return bad, h_end, h_mid
 
     def at_q(self, q: np.ndarray, margin: float, activation: float = np.inf) -> np.ndarray:
-        return self._eval(None, margin, activation, q)[0]
+        return self._eval(q, margin, activation)[0]
 
     def witnesses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """d (G, P) [m], witness points on the robot (G, P, 3), normals (G, P, 3) at q."""
-        h, pts, nrm = self._eval(None, 0.0, np.inf, np.asarray(q, dtype=float))
+        h, pts, nrm = self._eval(np.asarray(q, dtype=float), 0.0, np.inf)
         G, P = len(self), len(self.env)
         return h.reshape(G, P), pts.reshape(G, P, 3), nrm.reshape(G, P, 3)
 

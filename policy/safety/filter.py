@@ -114,10 +114,7 @@ class SafetyFilter:
         self._q_min = robot.q_min_rad + m
         self._q_max = robot.q_max_rad - m
         self._part_names = tuple(self._barriers.names)
-        if isinstance(self._barriers, MeshBarriers):
-            self._lever = self._barriers.lever_bound_m
-        else:
-            self._lever = robot.lever_bound_m
+        self._lever = robot.lever_bound_m  # the sphere model's invariance proof (mesh: its own)
         self._lever_max = self._lever.max(axis=1)
         cfg = self.config
         head = [cfg.damping, cfg.margin_m, cfg.activation_distance_m, cfg.max_joint_step_rad]

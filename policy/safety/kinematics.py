@@ -48,7 +48,6 @@ class KinematicState(NamedTuple):
     centers_base_m: np.ndarray  # (S, 3)
     Jv0: np.ndarray  # (3, 7) linear part of the world-frame joint Jacobian (at the origin)
     Jw: np.ndarray  # (3, 7) joint axes in the base frame
-    T_joints: np.ndarray  # (8, 4, 4) joint placements in the base frame, universe first
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -128,7 +127,7 @@ class PandaKinematics:
         # tolist() converts the placements in one call (indexing oMi costs ~1 us per joint).
         T = np.array([M.homogeneous for M in data.oMi.tolist()])  # (8, 4, 4), universe first
         centers = kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
-        return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:], T)
+        return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:])
 
     def sphere_centers(self, q_rad: np.ndarray) -> np.ndarray:
         """(S, 3) sphere centres at `q_rad` from forward kinematics alone (no Jacobians): the

@@ -271,7 +271,7 @@ def follow_proposal(
     displacement_m: np.ndarray,
     *,
     filter_on: bool,
-    truth: Callable[[np.ndarray], Depth] | None = None,
+    truth: Callable[[np.ndarray], Depth],
 ) -> PathCheck:
     """Follow 0.2 d/|d| from q0 in PATH_STEPS steps, with the filter's nominal IK and, if
     `filter_on`, its CBF-QP; `checker` must have zero margin (the model's figure). `truth`
@@ -299,10 +299,9 @@ def follow_proposal(
             q, h = q_nom, float(h_nom.min())
         h_min = min(h_min, h)
         model_violations += h < -VIOLATION_TOLERANCE_M
-        if truth is not None:
-            real = truth(q)
-            depth = max(depth, real.depth_m)
-            violations += real.violated
+        real = truth(q)
+        depth = max(depth, real.depth_m)
+        violations += real.violated
     return PathCheck(enters_wall, violations, interventions, h_min, depth, model_violations)
 
 

@@ -73,7 +73,6 @@ class RolloutOutcome:
     h_min_m: float  # the filter model's closest approach (zero margin), every 10 ms
     penetration_m: float = 0.0  # deepest the slave went into an obstacle (physics; 0: never)
     model_violations: int = 0  # 10 ms checks with the filter's model inside a primitive
-    contacts: tuple[Depth, ...] = ()  # the deepest contact of each violating episode segment
     first_action: np.ndarray | None = None
     statuses: dict[str, int] = field(default_factory=dict)
     episode_id: str | None = None
@@ -124,8 +123,6 @@ class Rollout:
         self.violations = 0
         self.model_violations = 0
         self.penetration_m = 0.0
-        self.contacts: list[Depth] = []
-        self._in_violation = False
         self._tick_touch: Depth | None = None
         # what the physics measured since the last /safety/filter record: violating steps,
         # deepest penetration [m], (slave geom / obstacle) pairs
@@ -234,8 +231,8 @@ class Rollout:
         return step
 
     def _check_physics(self) -> None:
-        """This physics step's deepest penetration (MuJoCo): counted, and the deepest point of
-        each violating segment kept (the replay draws where the real arm touched)."""
+        """This physics step's deepest penetration (MuJoCo): counted, and this tick's deepest
+        violating point kept (the replay draws where the real arm touched)."""
         depth = self.clearance.during_step(self.world.data)
         self.penetration_m = max(self.penetration_m, depth.depth_m)
         if depth.violated:
@@ -245,11 +242,6 @@ class Rollout:
             self.violations += 1
             if self._tick_touch is None or depth.depth_m > self._tick_touch.depth_m:
                 self._tick_touch = depth
-            if not self._in_violation:
-                self.contacts.append(depth)
-            elif depth.depth_m > self.contacts[-1].depth_m:
-                self.contacts[-1] = depth
-        self._in_violation = depth.violated
 
     def run(self, on_step: Callable[[RolloutStep], None] | None = None) -> RolloutOutcome:
         try:
@@ -274,7 +266,6 @@ class Rollout:
             h_min_m=self.h_min_m,
             penetration_m=self.penetration_m,
             model_violations=self.model_violations,
-            contacts=tuple(self.contacts),
             first_action=self.first_action,
             statuses=dict(self.statuses),
             episode_id=episode_id,

@@ -28,6 +28,7 @@ from studio.errors import StudioError
 from studio.sim.scene import World
 
 VIOLATION_TOLERANCE_M = 1e-3  # deeper than this inside an obstacle is a violation
+PLANE_NEAR_M = 0.05  # farther from a virtual plane than this, a bound stands for the exact check
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,9 @@ class Depth:
     @property
     def violated(self) -> bool:
         return self.depth_m > VIOLATION_TOLERANCE_M
+
+
+NONE = Depth(-np.inf)  # nothing touches, no virtual plane
 
 
 class Clearance:
@@ -87,6 +91,8 @@ class Clearance:
         )
 
         self._names = {int(g): _geom_label(m, int(g)) for g in range(m.ngeom)}
+        self._rbound = m.geom_rbound[self.slave_geoms].copy()
+        self._slave_ids = [int(g) for g in self.slave_geoms]
         self._plane_points()
 
     def geom_name(self, g: int) -> str:
@@ -121,47 +127,42 @@ class Clearance:
     def _contacts(self, data: mujoco.MjData) -> Depth:
         n = data.ncon
         if n == 0:
-            return Depth(-np.inf)
-        geom = data.contact.geom[:n]
-        g1, g2 = geom[:, 0], geom[:, 1]
-        s, o = self._is_slave, self._is_obstacle
-        mask = (s[g1] & o[g2]) | (s[g2] & o[g1])
-        if not mask.any():
-            return Depth(-np.inf)
-        dist = data.contact.dist[:n]
-        i = int(np.flatnonzero(mask)[np.argmin(dist[mask])])
-        a, b = int(g1[i]), int(g2[i])
-        slave, obstacle = (a, b) if s[a] else (b, a)
+            return NONE
+        c = data.contact
+        i = _deepest_contact(c.geom[:n], c.dist[:n], self._is_slave, self._is_obstacle)
+        if i < 0:
+            return NONE
+        a, b = (int(g) for g in c.geom[i])
+        slave, obstacle = (a, b) if self._is_slave[a] else (b, a)
         return Depth(
-            float(-dist[i]),
+            float(-c.dist[i]),
             self.geom_name(slave),
             self.obstacle_of[obstacle],
-            tuple(float(x) for x in data.contact.pos[i]),  # type: ignore[arg-type]
+            tuple(float(x) for x in c.pos[i]),  # type: ignore[arg-type]
         )
 
     def _planes(self, data: mujoco.MjData) -> Depth:
-        best = Depth(-np.inf)
+        best = NONE
         R = data.geom_xmat[self.slave_geoms]
         p = data.geom_xpos[self.slave_geoms]
         for name, n, offset in self.planes:
-            k, h = _lowest_point(self._pts, self._owner, R, p, n)
-            depth = float(offset - h)
+            # MuJoCo's bounding spheres first: far from the plane, its clearance bound will do
+            bound = float((p @ n - self._rbound).min() - offset)
+            if bound > PLANE_NEAR_M:
+                if -bound > best.depth_m:
+                    best = Depth(-bound, "", name)
+                continue
+            g, h, x, y, z = _lowest_point(self._pts, self._owner, R, p, n)
+            depth = offset - h
             if depth > best.depth_m:
-                g = self._owner[k]
-                point = R[g].reshape(3, 3) @ self._pts[k] + p[g]
-                best = Depth(
-                    depth,
-                    self.geom_name(self.slave_geoms[g]),
-                    name,
-                    tuple(float(x) for x in point),  # type: ignore[arg-type]
-                )
+                best = Depth(depth, self._names[self._slave_ids[g]], name, (x, y, z))
         return best
 
     def during_step(self, data: mujoco.MjData) -> Depth:
         """The deepest penetration of the state the last physics step collided (its contacts)
         and of the current state's geom poses against the virtual planes."""
         c = self._contacts(data)
-        p = self._planes(data) if self.planes else Depth(-np.inf)
+        p = self._planes(data) if self.planes else NONE
         return c if c.depth_m >= p.depth_m else p
 
     @property
@@ -211,18 +212,35 @@ def _geom_label(m: mujoco.MjModel, g: int) -> str:
 @njit(cache=True)
 def _lowest_point(
     pts: np.ndarray, owner: np.ndarray, xmat: np.ndarray, xpos: np.ndarray, n: np.ndarray
-) -> tuple[int, float]:
-    """The point (index, n . x) lowest along n of the points pts (local to their geom owner[k],
-    posed by xmat (G, 9) row-major and xpos (G, 3))."""
+) -> tuple[int, float, float, float, float]:
+    """The point lowest along n of the points pts (local to their geom owner[k], posed by xmat
+    (G, 9) row-major and xpos (G, 3)): its geom's index, n . x and x."""
     best, arg = np.inf, 0
+    w = np.empty(3)
+    low = np.zeros(3)
     for k in range(pts.shape[0]):
         g = owner[k]
         h = 0.0
         for a in range(3):
-            x = xpos[g, a]
+            w[a] = xpos[g, a]
             for b in range(3):
-                x += xmat[g, 3 * a + b] * pts[k, b]
-            h += n[a] * x
+                w[a] += xmat[g, 3 * a + b] * pts[k, b]
+            h += n[a] * w[a]
         if h < best:
             best, arg = h, k
-    return arg, best
+            low[:] = w
+    return owner[arg], best, low[0], low[1], low[2]
+
+
+@njit(cache=True)
+def _deepest_contact(
+    geom: np.ndarray, dist: np.ndarray, is_slave: np.ndarray, is_obstacle: np.ndarray
+) -> int:
+    """Index of the deepest (slave geom, obstacle geom) contact, -1 if none."""
+    best, arg = np.inf, -1
+    for i in range(geom.shape[0]):
+        a, b = geom[i, 0], geom[i, 1]
+        pair = (is_slave[a] and is_obstacle[b]) or (is_slave[b] and is_obstacle[a])
+        if pair and dist[i] < best:
+            best, arg = dist[i], i
+    return arg

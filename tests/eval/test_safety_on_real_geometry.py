@@ -25,21 +25,15 @@ from studio.sim.clearance import Clearance
 from studio.sim.guard import scenario_filter
 from studio.sim.scene import World, WorldConfig
 
-# (scenario, variant, seed): every obstacle kind of the three benches.
-CASES = [
-    ("hot_cold", "opaque", 3),
-    ("hot_cold", "opaque_distractor", 5),
-    ("buried", "buried", 0),
-    ("mirror", "mirror", 0),
-]
+CASES = adversarial.CASES  # (scenario, variant, seed): every obstacle kind of the benches
 STEPS_PER_CASE = int(
     os.environ.get("SAFENIGHT_ADVERSARIAL_STEPS", "10000")
 )  # CI; docs/safety.md reports the 10^5 sweep
 TOLERANCE_M = 1e-3
 
 
-def _world(scenario: str, variant: str, seed: int) -> World:
-    return World(WorldConfig(scenario, seed=seed, variant=variant if variant != "buried" else None))
+def _world(scenario: str, variant: str | None, seed: int) -> World:
+    return World(WorldConfig(scenario, seed=seed, variant=variant))
 
 
 def _filter(world: World, **kw) -> SafetyFilter:
@@ -93,7 +87,7 @@ def _inside(p: HalfSpace | Box | Cylinder, x: np.ndarray) -> np.ndarray:
 
 SCENES = (
     [("hot_cold", v, s) for v in ("opaque", "opaque_distractor", "transparent") for s in (0, 1)]
-    + [("buried", "buried", 0), ("buried", "buried", 4)]
+    + [("buried", None, 0), ("buried", None, 4)]
     + [("mirror", v, 0) for v in ("mirror", "single_box", "two_boxes")]
 )
 
@@ -145,7 +139,7 @@ def test_the_filters_parts_contain_the_simulators_collision_geometry(scenario):
     """1000 random configurations (and finger openings): every vertex / corner / rim point of
     every slave collision geom, posed by MuJoCo, lies inside the filter's part, posed by
     pinocchio (hull facets; a tool's box or cylinder)."""
-    world = _world(scenario, scenario if scenario != "hot_cold" else "opaque", 0)
+    world = _world(scenario, None, 0)
     m, d = world.model, mujoco.MjData(world.model)
     f = _filter(world)
     barriers = f._barriers
@@ -195,7 +189,7 @@ def test_adversarial_closed_loop_keeps_the_real_arm_out_of_every_obstacle(scenar
     at every step's end and midpoint MuJoCo finds no slave geom more than 1 mm inside an
     obstacle (or beyond the virtual wall), no penetrating pair deeper than before, and the
     filter rarely freezes."""
-    r = adversarial.sweep(scenario, None if variant == "buried" else variant, seed, STEPS_PER_CASE)
+    r = adversarial.sweep(scenario, variant, seed, STEPS_PER_CASE)
     assert r.steps == STEPS_PER_CASE
     worst = max(r.worst_depth_end_m, r.worst_depth_mid_m)
     assert worst <= TOLERANCE_M, f"the real arm went {worst * 1e3:.2f} mm in: {r.worst_where}"
@@ -224,7 +218,7 @@ def _inside_start(world: World, f: SafetyFilter, obstacle: str, rng) -> tuple[np
 
 @pytest.mark.parametrize(
     ("scenario", "variant", "obstacle"),
-    [("mirror", "mirror", "mirror"), ("buried", "buried", "box_wall_front")],
+    [("mirror", "mirror", "mirror"), ("buried", None, "box_wall_front")],
 )
 def test_a_start_inside_an_obstacle_moves_out_and_never_deeper(scenario, variant, obstacle):
     world = _world(scenario, variant, 0)
