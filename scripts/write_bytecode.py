@@ -49,7 +49,7 @@ for name in DEFERRED:
 # ... and loading its model imports what transformers holds back until a model needs it.
 policy.backbones._minilm().encode(["Pick the hot water bottle"])
 
-# The safety filter's numba kernels compile on first use (~30 s) and cache next to their module:
+# The safety filter's numba kernels compile on first use and cache next to their module:
 # one step of each model here, so the tests' processes read them instead of compiling twice.
 from policy.safety.filter import SafetyFilter  # noqa: E402
 
