@@ -78,7 +78,7 @@ def bench_record(*, quick: bool = False) -> dict[str, Any]:
 
         with Dataset.open(root) as ds:
             ds.label(summary.episode_id, success=True)
-            exp = export_lerobot(ds, Path(tmp) / "lerobot", ExportConfig(fps=30.0))
+            exp = export_lerobot(ds, Path(tmp) / "lerobot", ExportConfig(fps=30))
 
         stall = _stall(Path(tmp) / "stall", 2.0 if quick else 5.0)
     return {

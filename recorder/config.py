@@ -14,8 +14,10 @@ class RecorderConfig:
 
     Pseudo-colour views: `image_format` JPEG (quality `jpeg_quality`) or lossless PNG.
     Raw float images (`/thermal/temperature`, `/depth/meters`) are always lossless (zstd).
-    A chunk closes after `chunk_max_duration_s` of log time or `chunk_max_bytes`, and is
-    flushed to the OS at once, so a killed process loses at most one open chunk.
+    Messages wait up to `reorder_window_s` of log time so that the file is in log-time order
+    (recorder/writer.py). A chunk holds less than `chunk_max_duration_s` of log time (or
+    `chunk_max_bytes`) and is flushed to the OS as it closes, so a killed process loses at
+    most the window and one open chunk (together at most 1 s).
     `on_backlog`: "stop" (live studio: the control loop never waits; recording stops with a
     message when the queue is full) or "block" (batch collection: the producer waits).
     """
@@ -26,6 +28,7 @@ class RecorderConfig:
     record_raw: bool = True
     # chunks and crash safety
     chunk_max_duration_s: float = 0.5
+    reorder_window_s: float = 0.25
     chunk_max_bytes: int = 8 * 1024 * 1024
     fsync: bool = False
     # write queue
@@ -45,6 +48,12 @@ class RecorderConfig:
             raise ValueError(
                 f"RecorderConfig.chunk_max_duration_s {self.chunk_max_duration_s!r}; accepted: "
                 "(0, 1] s (crash safety promises at most 1 s lost)"
+            )
+        if not 0 <= self.reorder_window_s <= 1.0 - self.chunk_max_duration_s + 1e-12:
+            raise ValueError(
+                f"RecorderConfig.reorder_window_s {self.reorder_window_s!r} with "
+                f"chunk_max_duration_s {self.chunk_max_duration_s!r}; accepted: a window >= 0 "
+                "and the two together at most 1 s (crash safety promises at most 1 s lost)"
             )
         if self.chunk_max_bytes < 64 * 1024:
             raise ValueError(

@@ -28,6 +28,11 @@ class EpisodeMeta:
 
     initial_objects: object name -> {"T_world_object": 4x4 nested list [m],
     "temperature_c": float, ...} as the scenario placed them at start.
+
+    time_origin_ns: wall-clock time (Unix ns) of simulated t = 0. Every log time in the file
+    is `time_origin_ns + simulated ns`, so viewers show the day it was recorded and episodes
+    sort in time; the simulated time of a message is its log time minus this. `None` asks the
+    Recorder to take the clock when the episode begins; files from before the field: 0.
     """
 
     scenario: str
@@ -43,6 +48,7 @@ class EpisodeMeta:
     initial_objects: dict[str, Any] = field(default_factory=dict)
     layout: str = ""
     thermal_gain: str = "auto"  # episodes recorded before the field existed: "auto"
+    time_origin_ns: int | None = None
 
     def __post_init__(self) -> None:
         if not self.scenario:
@@ -57,6 +63,11 @@ class EpisodeMeta:
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ValueError(f"EpisodeMeta.seed must be an int, got {self.seed!r}")
+        origin = self.time_origin_ns
+        if origin is not None and (not isinstance(origin, int) or origin < 0):
+            raise ValueError(
+                f"EpisodeMeta.time_origin_ns {origin!r}; accepted: None or Unix ns >= 0"
+            )
         try:
             json.dumps(self.initial_objects)
         except TypeError as exc:
@@ -65,7 +76,8 @@ class EpisodeMeta:
             ) from None
 
     def to_record(self) -> dict[str, str]:
-        out = {k: str(v) for k, v in asdict(self).items() if k != "initial_objects"}
+        skip = {"initial_objects"} | ({"time_origin_ns"} if self.time_origin_ns is None else set())
+        out = {k: str(v) for k, v in asdict(self).items() if k not in skip}
         out["initial_objects"] = json.dumps(self.initial_objects)
         out["format"] = topics.FORMAT_VERSION
         return out
@@ -76,6 +88,10 @@ class EpisodeMeta:
             seed = int(rec.get("seed", "0"))
         except ValueError:
             seed = 0
+        try:
+            origin = max(0, int(rec.get("time_origin_ns", "0")))
+        except ValueError:
+            origin = 0
         return cls(
             scenario=rec.get("scenario", "") or "unknown",
             prompt=rec.get("prompt", ""),
@@ -94,4 +110,5 @@ class EpisodeMeta:
             thermal_gain=rec.get("thermal_gain", "auto")
             if rec.get("thermal_gain") in THERMAL_GAINS
             else "auto",
+            time_origin_ns=origin,
         )

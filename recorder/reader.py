@@ -37,9 +37,11 @@ class TopicInfo:
 
 @dataclass(frozen=True)
 class AlignedFrame:
-    """One resampled step. images: view -> (H, W, 3) uint8 (zeros before the view's first
-    frame); state: latest slave joint state; action: (7,) latest action (zeros before the first);
-    intervened: the safety filter intervened since the previous frame."""
+    """One resampled step. images: view -> (H, W, 3) uint8; state: latest slave joint state;
+    action: (7,) latest action; intervened: the safety filter intervened since the previous
+    frame. Before a stream's first message its first message is held backwards, so no frame
+    carries placeholder zeros (joint4 = 0 is outside the Panda's limits); a stream the file
+    does not have at all gives zeros (images), None (state) or zeros (action)."""
 
     index: int
     t_ns: int
@@ -91,6 +93,8 @@ class EpisodeReader:
             else None
         )
         self.recovered = topics.META_RECOVERY in meta
+        # log time of simulated t = 0 (wall clock); 0 for files from before the origin existed
+        self.time_origin_ns = (self.meta.time_origin_ns or 0) if self.meta else 0
 
     @classmethod
     def open(cls, path: str | Path) -> EpisodeReader:
@@ -189,12 +193,13 @@ class EpisodeReader:
         for v in views:
             if v not in topics.VIEWS:
                 raise ValueError(f"unknown view {v!r}; accepted: {list(topics.VIEWS)}")
-        t0 = self.start_ns if start_s is None else max(self.start_ns, int(round(start_s * 1e9)))
-        t1 = self.end_ns if end_s is None else min(self.end_ns, int(round(end_s * 1e9)))
+        t0 = self.start_ns if start_s is None else self.start_ns + max(0, round(start_s * 1e9))
+        t1 = self.end_ns if end_s is None else min(self.end_ns, self.start_ns + round(end_s * 1e9))
         view_topics = {topics.VIEWS[v][0]: v for v in views}
         streams = [*view_topics, topics.SLAVE_JOINT_STATES, topics.ACTION]
         latest: dict[str, tuple[int, bytes] | None] = {
-            t: self.seek_raw(t, t0) if t in self.topics else None for t in streams
+            t: self.seek_raw(t, t0) or self._first_raw(t, t0, t1) if t in self.topics else None
+            for t in streams
         }
         blank = {v: self._blank(topics.VIEWS[v][0]) for v in views}
         decoded: dict[str, tuple[int, object]] = {}
@@ -242,6 +247,12 @@ class EpisodeReader:
             yield frame(t_k)
             k, intervened = k + 1, False
             t_k = t0 + int(round(k * period))
+
+    def _first_raw(self, topic: str, start_ns: int, end_ns: int) -> tuple[int, bytes] | None:
+        """(log time, payload) of the first `topic` message in [start_ns, end_ns], or None."""
+        for _, t_ns, data in self.iter_raw([topic], start_ns, end_ns):
+            return t_ns, data
+        return None
 
     def _blank(self, topic: str) -> np.ndarray:
         if topic in self.topics:

@@ -3,15 +3,17 @@
 Lifecycle: `Recorder.create(root)` -> `begin_episode(meta)` -> `add_*()` ... ->
 `save_episode()` (or `discard_episode()`) -> next episode ... -> `finalize()` (idempotent).
 Every `add_*` copies its arrays and returns at once; it never waits for the disk (unless
-`RecorderConfig.on_backlog == "block"`, for unpaced batch collection). Times are simulated
-time in ns from the episode start and must not decrease per topic.
+`RecorderConfig.on_backlog == "block"`, for unpaced batch collection). Times given to `add_*`
+are simulated ns from the episode start and must not decrease per topic; the file's log times
+are those plus the episode's wall-clock origin (`EpisodeMeta.time_origin_ns`).
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -55,6 +57,7 @@ class Recorder:
         self.catalog = Catalog.open(root)
         self._ep: EpisodeWriter | None = None
         self._last_t: dict[str, int] = {}
+        self._static_tf: dict[str, tuple[str, np.ndarray]] = {}
         self._stopped: str | None = None
         self._finalized = False
 
@@ -84,9 +87,12 @@ class Recorder:
             raise RecorderError("this Recorder was finalized; create a new one with create()")
         if self._ep is not None:
             raise RecorderError("an episode is open; call save_episode() or discard_episode()")
+        if meta.time_origin_ns is None:
+            meta = replace(meta, time_origin_ns=time.time_ns())
         part, fd = files.claim_part(self.root)
         self._ep = EpisodeWriter(part, fd, meta, self.config)
         self._last_t = {}
+        self._static_tf = {}
         self._stopped = None
         log.info("recording %s", part)
         return part
@@ -218,14 +224,21 @@ class Recorder:
         T_parent_frames: Mapping[str, np.ndarray],
         *,
         parent: str = topics.FRAME_WORLD,
+        static: bool = False,
     ) -> bool:
-        """Poses of frames (e.g. rgbd_camera, thermal_camera, slave_ee) in `parent`: 4x4 [m]."""
+        """Poses of frames (e.g. rgbd_camera, thermal_camera, slave_ee) in `parent`: 4x4 [m].
+
+        `static` frames (the cameras) are written now and again in every later `/tf` message
+        of the episode, so a viewer that seeks anywhere has them."""
         tfs: dict[str, tuple[str, np.ndarray]] = {}
         for child, M in T_parent_frames.items():
             Mm = np.array(M, dtype=np.float64)
             if Mm.shape != (4, 4):
                 raise ValueError(f"T_{parent}_{child} must have shape (4, 4), got {Mm.shape}")
             tfs[child] = (parent, Mm)
+        if static:
+            self._static_tf.update(tfs)
+        tfs = {**self._static_tf, **tfs}
         return self._submit(("tf", topics.TF, t_ns, tfs), 200 * len(tfs))
 
     def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool:

@@ -34,15 +34,21 @@ class Recovery:
     original_moved_to: Path
     path: Path | None
     messages: int
+    first_log_time_ns: int
     last_log_time_ns: int
     stopped_at: str
 
+    @property
+    def recovered_s(self) -> float:
+        """Span of the recovered messages [s]."""
+        return max(0, self.last_log_time_ns - self.first_log_time_ns) / 1e9
 
-def _copy_records(src: Path, out: Writer) -> tuple[int, int, str]:
-    """Stream every record of complete chunks into `out`; returns (messages, last t, why end)."""
+
+def _copy_records(src: Path, out: Writer) -> tuple[int, int, int, str]:
+    """Stream every record of complete chunks into `out`; (messages, first t, last t, why end)."""
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
-    n, last_t = 0, 0
+    n, first_t, last_t = 0, -1, 0
     with open(src, "rb") as f:
         try:
             for rec in StreamReader(f, validate_crcs=True).records:
@@ -62,12 +68,14 @@ def _copy_records(src: Path, out: Writer) -> tuple[int, int, str]:
                         channel_map[rec.channel_id], rec.log_time, rec.data, rec.publish_time
                     )
                     n += 1
+                    first_t = rec.log_time if first_t < 0 else min(first_t, rec.log_time)
                     last_t = max(last_t, rec.log_time)
                 elif isinstance(rec, Metadata) and rec.name != topics.META_RECOVERY:
                     out.add_metadata(rec.name, dict(rec.metadata))
         except _READ_ERRORS as exc:
-            return n, last_t, f"{type(exc).__name__} after the last complete record"
-    return n, last_t, "end of file"
+            why = f"{type(exc).__name__} after the last complete record"
+            return n, max(first_t, 0), last_t, why
+    return n, max(first_t, 0), last_t, "end of file"
 
 
 def repair_file(src: Path) -> Recovery:
@@ -78,7 +86,7 @@ def repair_file(src: Path) -> Recovery:
     with open(tmp, "wb") as f:
         out = Writer(f, compression=CompressionType.ZSTD)
         out.start(profile=topics.MCAP_PROFILE, library="safenight-recorder (repair)")
-        n, last_t, why = _copy_records(src, out)
+        n, first_t, last_t, why = _copy_records(src, out)
         out.add_metadata(
             topics.META_RECOVERY,
             {
@@ -96,7 +104,8 @@ def repair_file(src: Path) -> Recovery:
     if n == 0:
         files.move_aside(tmp, files.DAMAGED)
         log.warning("%s: no complete chunk to recover; original kept at %s", src.name, moved)
-        return Recovery(src, moved, None, 0, 0, why)
+        return Recovery(src, moved, None, 0, 0, 0, why)
     final = files.publish(tmp, eid)
-    log.info("%s: recovered %d messages up to %.3f s into %s", src.name, n, last_t / 1e9, final)
-    return Recovery(src, moved, final, n, last_t, why)
+    rec = Recovery(src, moved, final, n, first_t, last_t, why)
+    log.info("%s: recovered %d messages, %.3f s, into %s", src.name, n, rec.recovered_s, final)
+    return rec

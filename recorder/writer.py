@@ -1,13 +1,24 @@
 """EpisodeWriter: one MCAP file written from a queue on its own thread.
 
 The producer (control loop, sensor thread) only copies its arrays into the queue; encoding
-(protobuf, JPEG), zstd compression and disk writes happen here. Chunks close every
-`chunk_max_duration_s` of log time and are flushed to the OS at once, so a SIGKILL loses at most
-the open chunk. A write error (disk full) stops the thread and leaves the `.part` for repair.
+(protobuf, JPEG), zstd compression and disk writes happen here.
+
+Order: producers hand items over in the order they finish them (a camera frame rendered on its
+own thread arrives tens of ms after the joint states of the same instant), so encoded messages
+wait up to `reorder_window_s` of log time in a heap and are written in log-time order; a
+streaming reader (Foxglove, Rerun, `mcap cat`) then never sees time go backwards. A message
+later than the window is written at once with log time = the last written one and its own time
+as publish time (and in its timestamp field); `late_messages` counts them.
+
+Chunks hold less than `chunk_max_duration_s` of log time and are flushed to the OS as they
+close, so a SIGKILL loses at most the reorder window and the open chunk. A write error (disk
+full) stops the thread and leaves the `.part` for repair.
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import logging
 import os
 import threading
@@ -51,6 +62,13 @@ class EpisodeWriter:
         self._schemas: dict[str, int] = {}
         self._chunk_t0: int | None = None
         self._chunk_span_ns = int(config.chunk_max_duration_s * 1e9)
+        self._origin_ns = meta.time_origin_ns or 0
+        self._window_ns = int(config.reorder_window_s * 1e9)
+        self._held: list[tuple[int, int, str, bytes]] = []  # (log time, seq, topic, payload)
+        self._seq = itertools.count()
+        self._newest_ns = -1  # newest log time handed to the heap
+        self._last_ns = -1  # log time of the last message written to the file
+        self.late_messages = 0
         for name in topics.KNOWN_SCHEMAS:  # build descriptor sets now, not on a control tick
             schema_payload(name)
         codec.encode_image(0, "", np.zeros((8, 8, 3), np.uint8), config.image_format, 90)  # warm
@@ -83,6 +101,7 @@ class EpisodeWriter:
                     yielded = clock()
         if self.error is None:
             try:
+                self._release(None)
                 if self.stop_reason:
                     self._writer.add_metadata(topics.META_STOPPED, {"reason": self.stop_reason})
                 self._writer.finish()
@@ -109,16 +128,41 @@ class EpisodeWriter:
             self._channels[topic] = cid
         return cid
 
+    def _hold(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Queue one encoded message (log time t_ns) and write those older than the window."""
+        heapq.heappush(self._held, (t_ns, next(self._seq), topic, data))
+        self._newest_ns = max(self._newest_ns, t_ns)
+        self._release(self._newest_ns - self._window_ns)
+
+    def _release(self, upto_ns: int | None) -> None:
+        held = self._held
+        while held and (upto_ns is None or held[0][0] <= upto_ns):
+            t_ns, _, topic, data = heapq.heappop(held)
+            self._put(topic, t_ns, data)
+
     def _put(self, topic: str, t_ns: int, data: bytes) -> None:
-        self._writer.add_message(self._channel(topic), t_ns, data, t_ns)
+        log_ns = t_ns
+        if t_ns < self._last_ns:  # later than the reorder window: logged now, published then
+            log_ns = self._last_ns
+            self.late_messages += 1
+            if self.late_messages == 1:
+                log.warning(
+                    "%s arrived %.0f ms after newer messages (reorder window %.0f ms); "
+                    "its log time is the time it was written",
+                    topic,
+                    (self._last_ns - t_ns) / 1e6,
+                    self._window_ns / 1e6,
+                )
+        if self._chunk_t0 is not None and log_ns - self._chunk_t0 >= self._chunk_span_ns:
+            self._writer.flush()  # close the chunk before it would span chunk_max_duration_s
+            self._flush()
+            self._chunk_t0 = None
+        self._writer.add_message(self._channel(topic), log_ns, data, t_ns)
+        self._last_ns = log_ns
         self.messages_written += 1
         self.bytes_written += len(data)
         if self._chunk_t0 is None:
-            self._chunk_t0 = t_ns
-        elif t_ns - self._chunk_t0 >= self._chunk_span_ns:
-            self._writer.flush()
-            self._flush()
-            self._chunk_t0 = None
+            self._chunk_t0 = log_ns
 
     def _flush(self) -> None:
         self._file.flush()
@@ -126,24 +170,25 @@ class EpisodeWriter:
             os.fsync(self._file.fileno())
 
     def _write(self, item: tuple[Any, ...]) -> None:
-        kind, topic, t_ns = item[0], item[1], item[2]
+        kind, topic = item[0], item[1]
+        t_ns = self._origin_ns + item[2]  # simulated ns -> wall-clock log time
         cfg = self.config
         if kind == "joints":
-            self._put(topic, t_ns, codec.encode_joints(t_ns, *item[3:]))
+            self._hold(topic, t_ns, codec.encode_joints(t_ns, *item[3:]))
         elif kind == "image":
             frame_id, rgb = item[3], item[4]
             data = codec.encode_image(t_ns, frame_id, rgb, cfg.image_format, cfg.jpeg_quality)
-            self._put(topic, t_ns, data)
+            self._hold(topic, t_ns, data)
         elif kind == "raw":
-            self._put(topic, t_ns, codec.encode_raw(t_ns, item[3], item[4]))
+            self._hold(topic, t_ns, codec.encode_raw(t_ns, item[3], item[4]))
         elif kind == "calibration":
-            self._put(topic, t_ns, codec.encode_calibration(t_ns, *item[3:]))
+            self._hold(topic, t_ns, codec.encode_calibration(t_ns, *item[3:]))
         elif kind == "tf":
-            self._put(topic, t_ns, codec.encode_transforms(t_ns, item[3]))
+            self._hold(topic, t_ns, codec.encode_transforms(t_ns, item[3]))
         elif kind == "action":
-            self._put(topic, t_ns, codec.encode_action(item[3]))
+            self._hold(topic, t_ns, codec.encode_action(item[3]))
         elif kind == "safety":
-            self._put(topic, t_ns, codec.encode_safety(*item[3:]))
+            self._hold(topic, t_ns, codec.encode_safety(*item[3:]))
         else:  # pragma: no cover - internal misuse
             raise AssertionError(f"unknown queue item kind {kind!r}")
 

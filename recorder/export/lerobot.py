@@ -30,9 +30,10 @@ STATS_IMAGE_FRAMES = 64
 
 @dataclass(frozen=True)
 class ExportConfig:
-    """fps: export rate [Hz]; labels: which episodes go in; views: which videos are written."""
+    """fps: export rate [Hz], whole (LeRobot's `fps` is an int); labels: which episodes go in;
+    views: which videos are written."""
 
-    fps: float = 30.0
+    fps: int = 30
     labels: tuple[str, ...] = (sidecar.SUCCESS,)
     views: tuple[str, ...] = tuple(topics.VIEWS)
     robot_type: str = "franka_panda"
@@ -40,8 +41,12 @@ class ExportConfig:
     crf: int = 18
 
     def __post_init__(self) -> None:
-        if not 0 < self.fps <= 1000:
-            raise ValueError(f"ExportConfig.fps {self.fps!r}; accepted: 0 < fps <= 1000")
+        fps = self.fps
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or fps != int(fps):
+            raise ValueError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
+        if not 1 <= fps <= 1000:
+            raise ValueError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
+        object.__setattr__(self, "fps", int(fps))
         bad = [lb for lb in self.labels if lb not in sidecar.LABELS]
         if bad or not self.labels:
             raise ValueError(
@@ -137,7 +142,8 @@ def export_lerobot(
     views = list(cfg.views)
     (out / "meta").mkdir(parents=True, exist_ok=True)
     tasks: dict[str, int] = {}
-    episodes_meta, stats_meta = [], []
+    episodes_meta: list[dict[str, Any]] = []
+    stats_meta: list[dict[str, Any]] = []
     shapes: dict[str, tuple[int, int]] = {}
     total, t_start = 0, time.perf_counter()
     for ep_index, row in enumerate(rows):
@@ -182,6 +188,8 @@ def export_lerobot(
             progress(row, ep_index + 1, len(rows))
     _jsonl(out / "meta" / "episodes.jsonl", episodes_meta)
     _jsonl(out / "meta" / "episodes_stats.jsonl", stats_meta)
+    stats = meta.aggregate_stats([e["stats"] for e in stats_meta])  # GR00T reads meta/stats.json
+    (out / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
     _jsonl(out / "meta" / "tasks.jsonl", [{"task_index": i, "task": t} for t, i in tasks.items()])
     info = meta.info(
         fps=cfg.fps,

@@ -25,7 +25,7 @@ def _scalar(dtype: str) -> dict[str, Any]:
     return {"dtype": dtype, "shape": [1], "names": None}
 
 
-def features(views: list[str], shapes: dict[str, tuple[int, int]], fps: float) -> dict[str, Any]:
+def features(views: list[str], shapes: dict[str, tuple[int, int]], fps: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for v in views:
         h, w = shapes[v]
@@ -61,7 +61,7 @@ def features(views: list[str], shapes: dict[str, tuple[int, int]], fps: float) -
 
 def info(
     *,
-    fps: float,
+    fps: int,
     views: list[str],
     shapes: dict[str, tuple[int, int]],
     episodes: int,
@@ -127,3 +127,26 @@ def image_stats(frames: list[np.ndarray]) -> dict[str, list[Any]]:
         "std": shaped(x.std((0, 1, 2))),
         "count": [len(frames)],
     }
+
+
+def aggregate_stats(per_episode: list[dict[str, dict[str, list[Any]]]]) -> dict[str, Any]:
+    """Dataset-wide stats (meta/stats.json) from per-episode ones, as LeRobot aggregates them:
+    min of mins, max of maxes, count-weighted mean, pooled variance
+    `sum_i n_i (std_i^2 + (mean_i - mean)^2) / sum_i n_i`."""
+    out: dict[str, Any] = {}
+    for key in per_episode[0] if per_episode else ():
+        eps = [e[key] for e in per_episode]
+        n = np.array([e["count"][0] for e in eps], dtype=np.float64)
+        means = np.stack([np.asarray(e["mean"], np.float64) for e in eps])
+        stds = np.stack([np.asarray(e["std"], np.float64) for e in eps])
+        w = (n / n.sum()).reshape(-1, *([1] * (means.ndim - 1)))
+        mean = (w * means).sum(0)
+        var = (w * (stds**2 + (means - mean) ** 2)).sum(0)
+        out[key] = {
+            "min": np.min(np.stack([np.asarray(e["min"]) for e in eps]), 0).tolist(),
+            "max": np.max(np.stack([np.asarray(e["max"]) for e in eps]), 0).tolist(),
+            "mean": mean.tolist(),
+            "std": np.sqrt(var).tolist(),
+            "count": [int(n.sum())],
+        }
+    return out

@@ -43,7 +43,14 @@ class Mp4Writer:
             self._stream = self._container.add_stream(CODEC, rate=self._fps)
             self._stream.height, self._stream.width = img.shape[:2]
             self._stream.pix_fmt = PIX_FMT
-            self._stream.options = {"crf": str(self._crf), "g": "2", "preset": "veryfast"}
+            # bf=0: no B-frames, and none signalled (has_b_frames=0, DTS = PTS), so decoders and
+            # Rerun's LeRobot reader stream the file without reordering or transcoding.
+            self._stream.options = {
+                "crf": str(self._crf),
+                "g": "2",
+                "bf": "0",
+                "preset": "veryfast",
+            }
         for packet in self._stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
             self._container.mux(packet)
         self.frames += 1

@@ -97,6 +97,7 @@ class LiveRecording:
                     "rgbd_camera": cameras["rgb"].T_world_camera,
                     "thermal_camera": cameras["thermal"].T_world_camera,
                 },
+                static=True,
             )
             self.sink = sink
         return sink

@@ -58,7 +58,7 @@ def register(sub: Any) -> None:
     v.add_argument("dir", type=Path)
     v.add_argument("--format", required=True, choices=("lerobot",))
     v.add_argument("--out", required=True, type=Path, help="a new (or empty) folder")
-    v.add_argument("--fps", type=float, default=30.0)
+    v.add_argument("--fps", type=int, default=30, help="export rate, whole Hz (default 30)")
     v.add_argument("--all", action="store_true", help="all episodes, not only successful ones")
     v.add_argument("--views", default="rgb,thermal,depth", help="comma-separated views")
     p.set_defaults(func=run)
@@ -154,7 +154,7 @@ def _check(ds: Any, args: argparse.Namespace) -> int:
                 "source": r.source.name,
                 "recovered": r.path.name if r.path else None,
                 "messages": r.messages,
-                "last_log_time_s": r.last_log_time_ns / 1e9,
+                "recovered_s": r.recovered_s,
                 "original_kept_at": str(r.original_moved_to),
             }
             for r in recs
@@ -175,8 +175,8 @@ def _check(ds: Any, args: argparse.Namespace) -> int:
     for r in report.get("repaired", []):
         got = r["recovered"] or "nothing recoverable"
         print(
-            f"repaired {r['source']} -> {got}: {r['messages']} messages up to "
-            f"{r['last_log_time_s']:.3f} s (original kept at {r['original_kept_at']})"
+            f"repaired {r['source']} -> {got}: {r['messages']} messages, "
+            f"{r['recovered_s']:.3f} s (original kept at {r['original_kept_at']})"
         )
     if args.rebuild:
         print(f"catalog rebuilt: {report['rebuilt_rows']} episode(s)")

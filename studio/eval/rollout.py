@@ -138,9 +138,18 @@ class Rollout:
             recorder.begin_episode(
                 replace(meta, variant=str(getattr(policy, "variant", "")), checkpoint=checkpoint)
             )
+            cams = self.rig.cameras()
             for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
-                cam = self.rig.cameras()[view]
+                cam = cams[view]
                 recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
+            recorder.add_transforms(
+                0,
+                {
+                    "rgbd_camera": cams["rgb"].T_world_camera,
+                    "thermal_camera": cams["thermal"].T_world_camera,
+                },
+                static=True,
+            )
 
     @property
     def t_ns(self) -> int:
@@ -154,6 +163,7 @@ class Rollout:
         self._frame_index += 1
         if self.recorder is not None:
             offer_frames(self.recorder, self.t_ns, frames)
+            self.recorder.add_transforms(self.t_ns, {"slave_ee": self.world.T_base_slave_tcp()})
         return frames
 
     def step(self) -> RolloutStep:

@@ -82,6 +82,7 @@ def run_scripted_episode(
                         "rgbd_camera": rig.camera_pose("rgbd_camera"),
                         "thermal_camera": rig.camera_pose("thermal_camera"),
                     },
+                    static=True,
                 )
         h_min, contacts = [np.inf], set()
 

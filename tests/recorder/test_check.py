@@ -90,7 +90,7 @@ def test_repair_recovers_a_truncated_file_and_deletes_nothing(
     with Dataset.open(root) as ds:
         (rec,) = ds.repair()
         assert rec.source == files["truncated"] and rec.path == files["truncated"]
-        assert 0 < rec.last_log_time_ns < 1_000_000_000
+        assert 0 < rec.recovered_s < 1.0
         row = ds.catalog.get(files["truncated"].stem)
         assert row.recovered and 0 < row.duration_s < 1.0
     assert (root / "damaged" / files["truncated"].name).exists()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from recorder import Dataset, Recorder, RecorderConfig, RecordingStoppedError, topics
+from recorder import Dataset, EpisodeReader, Recorder, RecorderConfig, RecordingStoppedError, topics
 from recorder.synthetic import example_meta, feed_episode
 
 REPO = Path(__file__).resolve().parents[2]
@@ -90,7 +90,9 @@ def test_sigkilled_recording_is_repaired_with_at_most_the_last_second_lost(root:
         assert [r.recovered for r in rows] == [True] and attention == []
         assert all(f.status == "ok" for f in ds.check())
 
-    states = _times(rec.path, topics.SLAVE_JOINT_STATES)
+    with EpisodeReader.open(rec.path) as ep:
+        origin = ep.time_origin_ns
+    states = [t - origin for t in _times(rec.path, topics.SLAVE_JOINT_STATES)]
     assert states == [i * 1_000_000 for i in range(len(states))]  # no hole before the cut
     assert states[-1] >= last - 1_000_000_000, f"lost {(last - states[-1]) / 1e9:.3f} s"
     with open(rec.path, "rb") as f:

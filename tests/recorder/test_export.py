@@ -7,11 +7,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import av
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from google.protobuf import descriptor_pool, message_factory
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from mcap.reader import make_reader
 
-from recorder import Dataset, EpisodeSummary, RecorderError
+from recorder import Dataset, EpisodeSummary, Recorder, RecorderError
 from recorder.export.lerobot import ExportConfig, export_lerobot
+from recorder.synthetic import example_meta
 
 MakeEpisode = Callable[..., EpisodeSummary]
 
@@ -34,9 +39,9 @@ def test_export_writes_a_readable_lerobot_v21_dataset(
         ds.label(ok1.episode_id, success=True)
         ds.label(bad.episode_id, success=False)
         ds.label(ok2.episode_id, success=True)
-        summary = export_lerobot(ds, out, ExportConfig(fps=30.0))
+        summary = export_lerobot(ds, out, ExportConfig(fps=30))
     info = json.loads((out / "meta" / "info.json").read_text())
-    assert info["codebase_version"] == "v2.1" and info["fps"] == 30.0
+    assert info["codebase_version"] == "v2.1" and info["fps"] == 30 and type(info["fps"]) is int
     assert info["total_episodes"] == summary.episodes == 2  # only the successful ones
     assert info["total_videos"] == 6 and info["total_tasks"] == 2
     rgb = info["features"]["observation.images.rgb"]
@@ -81,7 +86,7 @@ def test_export_honours_the_trim_and_marks_interventions(
     with Dataset.open(root) as ds:
         ds.label(ep.episode_id, success=True)
         ds.trim(ep.episode_id, 0.2, 0.7)
-        export_lerobot(ds, tmp_path / "out", ExportConfig(fps=10.0, views=("thermal",)))
+        export_lerobot(ds, tmp_path / "out", ExportConfig(fps=10, views=("thermal",)))
     table = pq.read_table(tmp_path / "out/data/chunk-000/episode_000000.parquet")
     assert table.num_rows == 6  # 0.2, 0.3, ..., 0.7 s
     flags = table.column("safety.intervened").to_pylist()
@@ -103,3 +108,57 @@ def test_export_refuses_an_empty_selection_and_a_used_folder(
             export_lerobot(ds, used, ExportConfig(labels=("unlabelled",)))
     with pytest.raises(ValueError, match="'gif'"):
         ExportConfig(views=("gif",))
+    with pytest.raises(ValueError, match="fps 29.97; accepted: a whole number"):
+        ExportConfig(fps=29.97)
+
+
+def _first_slave_position(path: Path) -> list[float]:
+    """Decoded with the schema stored in the file, as Foxglove does (not the project's codec)."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, _, msg in reader.iter_messages(topics=["/slave/joint_states"]):
+            fds = FileDescriptorSet.FromString(schema.data)
+            pool = descriptor_pool.DescriptorPool()
+            for fd in fds.file:
+                pool.Add(fd)
+            cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            joints = cls.FromString(msg.data).joints
+            return [j.position for j in joints[:7]]
+    raise AssertionError("no slave state")
+
+
+def test_exported_frames_start_at_the_first_recorded_state_with_stats_and_plain_h264(
+    root: Path, tmp_path: Path
+) -> None:
+    ms = 1_000_000
+    img = np.zeros((48, 64, 3), np.uint8)
+    with Recorder.create(root) as rec:  # as the studio records: the first state comes at 1 ms
+        rec.begin_episode(example_meta())
+        rec.add_camera_frames(0, rgb=img)
+        for tick in range(1, 600):
+            q = np.array([0.1, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8]) + tick * 1e-4
+            rec.add_slave_state(tick * ms, q, np.zeros(7), np.zeros(7), 0.04)
+            if tick % 33 == 0:
+                rec.add_camera_frames(tick * ms, rgb=img + tick % 200)
+        ep = rec.save_episode()
+    out = tmp_path / "out"
+    with Dataset.open(root) as ds:
+        ds.label(ep.episode_id, success=True)
+        export_lerobot(ds, out, ExportConfig(fps=30, views=("rgb",)))
+    table = pq.read_table(out / "data/chunk-000/episode_000000.parquet")
+    state = np.array(table.column("observation.state").to_pylist())
+    np.testing.assert_allclose(state[0, :7], _first_slave_position(ep.path), atol=1e-6)
+    assert state[:, 3].max() < -2.0  # joint4 never reads as 0 (outside the Panda's limits)
+
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    s = stats["observation.state"]  # against the rows themselves
+    np.testing.assert_allclose(s["mean"], state.mean(0), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(s["std"], state.std(0), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(s["max"], state.max(0), atol=1e-6)
+    assert s["count"] == [len(state)] and len(stats["observation.images.rgb"]["mean"]) == 3
+
+    with av.open(str(out / "videos/chunk-000/observation.images.rgb/episode_000000.mp4")) as c:
+        stream = c.streams.video[0]
+        assert not stream.codec_context.has_b_frames  # no reordering signalled
+        packets = [p for p in c.demux(stream) if p.size]
+        assert all(p.pts == p.dts for p in packets) and packets[0].dts == 0

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import json
+import time
 from collections import defaultdict
 from collections.abc import Callable
+from pathlib import Path
 
+import numpy as np
 from google.protobuf import descriptor_pool, message_factory
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.reader import make_reader
 
-from recorder import topics
+from recorder import Recorder, topics
 from recorder.recorder import EpisodeSummary
+from recorder.synthetic import example_meta
 
 MakeEpisode = Callable[..., EpisodeSummary]
 
@@ -56,12 +60,18 @@ def test_teleop_episode_has_no_safety_topic(make_episode: MakeEpisode) -> None:
     assert {ch.topic for ch in summary.channels.values()} == CONTRACT_TOPICS
 
 
+def _origin_ns(metadata) -> int:  # type: ignore[no-untyped-def]
+    (episode,) = [m for m in metadata if m.name == "episode"]
+    return int(episode.metadata["time_origin_ns"])
+
+
 def test_native_rates_are_exact_per_simulated_second(make_episode: MakeEpisode) -> None:
     ep = make_episode(2.0)
+    origin = _origin_ns(_summary(ep.path)[1])
     per_second: dict[tuple[str, int], int] = defaultdict(int)
     with open(ep.path, "rb") as f:
         for _, ch, msg in make_reader(f).iter_messages(topics=sorted(NATIVE)):
-            per_second[(ch.topic, msg.log_time // 1_000_000_000)] += 1
+            per_second[(ch.topic, (msg.log_time - origin) // 1_000_000_000)] += 1
     for second in (0, 1):
         assert per_second[(topics.MASTER_JOINT_STATES, second)] == 500
         assert per_second[(topics.SLAVE_JOINT_COMMANDS, second)] == 1000
@@ -69,15 +79,49 @@ def test_native_rates_are_exact_per_simulated_second(make_episode: MakeEpisode) 
     assert ep.messages[topics.CAMERA_RGB] == 60  # 30 Hz
 
 
-def test_log_times_never_decrease_per_topic(make_episode: MakeEpisode) -> None:
+def test_log_times_are_wall_clock_and_never_decrease_per_topic(make_episode: MakeEpisode) -> None:
+    before = time.time_ns()
     ep = make_episode(1.5)
+    origin = _origin_ns(_summary(ep.path)[1])
+    assert before <= origin <= time.time_ns()  # viewers show the day it was recorded
     last: dict[str, int] = {}
     with open(ep.path, "rb") as f:
         for _, ch, msg in make_reader(f).iter_messages(log_time_order=False):
             assert msg.log_time >= last.get(ch.topic, 0)
             assert msg.publish_time == msg.log_time
             last[ch.topic] = msg.log_time
-    assert last[topics.SLAVE_JOINT_STATES] == 1_499_000_000
+    assert last[topics.SLAVE_JOINT_STATES] - origin == 1_499_000_000
+
+
+def test_late_messages_are_written_in_log_time_order_in_chunks_of_at_most_the_span(
+    root: Path,
+) -> None:
+    """As in the studio: camera frames arrive ~40 ms after the joints of their instant, actions
+    100 ms after; a streaming reader must still see time only go forward."""
+    ms = 1_000_000
+    with Recorder.create(root) as rec:
+        rec.begin_episode(example_meta())
+        img = np.zeros((8, 8, 3), np.uint8)
+        for tick in range(2000):
+            t = tick * ms
+            rec.add_slave_state(t, np.zeros(7), np.zeros(7), np.zeros(7), 0.04)
+            if tick % 33 == 0 and tick >= 40:
+                rec.add_camera_frames(t - 40 * ms, rgb=img)
+            if tick % 100 == 0 and tick >= 100:
+                rec.add_action(t - 100 * ms, np.zeros(7))
+        ep = rec.save_episode()
+    summary, metadata = _summary(ep.path)
+    origin = _origin_ns(metadata)
+    with open(ep.path, "rb") as f:
+        msgs = [(ch.topic, m) for _, ch, m in make_reader(f).iter_messages(log_time_order=False)]
+    log_times = [m.log_time for _, m in msgs]
+    assert log_times == sorted(log_times)  # file order is log-time order
+    assert all(m.publish_time == m.log_time for _, m in msgs)  # none later than the window
+    assert {m.log_time - origin for t, m in msgs if t == topics.ACTION} == {
+        k * 100 * ms for k in range(19)
+    }
+    for ci in summary.chunk_indexes:
+        assert ci.message_end_time - ci.message_start_time < 500 * ms
 
 
 def test_episode_metadata_record_names_the_conditions(make_episode: MakeEpisode) -> None:
@@ -98,7 +142,7 @@ def test_chunks_are_zstd_indexed_and_at_most_half_a_second(make_episode: MakeEpi
     for ci in summary.chunk_indexes:
         assert ci.compression == "zstd"
         assert ci.message_index_offsets
-        assert ci.message_end_time - ci.message_start_time <= 500_000_000
+        assert ci.message_end_time - ci.message_start_time < 500_000_000
 
 
 def test_protobuf_payloads_decode_from_the_schema_in_the_file(make_episode: MakeEpisode) -> None:

@@ -21,9 +21,10 @@ def test_iter_topic_yields_decoded_joint_states_in_time_order(make_episode: Make
     with EpisodeReader.open(ep.path) as r:
         states = list(r.iter_topic(topics.SLAVE_JOINT_STATES))
         assert r.meta is not None and r.meta.prompt == "pick up the hot cup"
+        o = r.time_origin_ns
     assert len(states) == 500
     assert all(isinstance(s, JointSample) for s in states)
-    assert [s.t_ns for s in states] == [i * 1_000_000 for i in range(500)]
+    assert [s.t_ns - o for s in states] == [i * 1_000_000 for i in range(500)]
     s = states[123]
     assert s.position.shape == s.velocity.shape == s.effort.shape == (7,)  # type: ignore[union-attr]
     np.testing.assert_allclose(s.position, 0.3 * np.sin(np.arange(7) + 0.123))
@@ -33,14 +34,16 @@ def test_iter_topic_yields_decoded_joint_states_in_time_order(make_episode: Make
 def test_seek_returns_the_latest_message_at_or_before_the_time(make_episode: MakeEpisode) -> None:
     ep = make_episode(2.0)
     with EpisodeReader.open(ep.path) as r:
+        o = r.time_origin_ns
         cam_times = [s.t_ns for s in r.iter_topic(topics.CAMERA_RGB)]
+        assert r.seek(topics.CAMERA_RGB, o - 1) is None  # before the first frame
         for t in (0, 1, 33_333_333, 33_333_334, 999_999_999, 1_500_000_000, 10**12):
-            expected = max(c for c in cam_times if c <= t)
-            got = r.seek(topics.CAMERA_RGB, t)
+            expected = max(c for c in cam_times if c <= o + t)
+            got = r.seek(topics.CAMERA_RGB, o + t)
             assert isinstance(got, ImageSample) and got.t_ns == expected
             assert got.image.shape == (48, 64, 3)
-        state = r.seek(topics.SLAVE_JOINT_STATES, 1_234_567_890)
-        assert isinstance(state, JointSample) and state.t_ns == 1_234_000_000
+        state = r.seek(topics.SLAVE_JOINT_STATES, o + 1_234_567_890)
+        assert isinstance(state, JointSample) and state.t_ns == o + 1_234_000_000
 
 
 def test_seek_reads_one_chunk_not_the_file(
@@ -54,7 +57,7 @@ def test_seek_reads_one_chunk_not_the_file(
     )
     with EpisodeReader.open(ep.path) as r:
         assert len(r._chunks[topics.SLAVE_JOINT_STATES]) >= 6
-        r.seek(topics.SLAVE_JOINT_STATES, 2_100_000_000)
+        r.seek(topics.SLAVE_JOINT_STATES, r.time_origin_ns + 2_100_000_000)
     assert len(reads) <= 2
 
 
@@ -68,8 +71,8 @@ def test_raw_temperature_and_depth_are_stored_bit_exact(root: Path) -> None:
         rec.add_camera_frames(0, temperature_c=temp, depth_m=depth)
         ep = rec.save_episode()
     with EpisodeReader.open(ep.path) as r:
-        t = r.seek(topics.THERMAL_TEMPERATURE, 0)
-        d = r.seek(topics.DEPTH_METERS, 0)
+        t = r.seek(topics.THERMAL_TEMPERATURE, r.time_origin_ns)
+        d = r.seek(topics.DEPTH_METERS, r.time_origin_ns)
     assert isinstance(t, RawSample) and isinstance(d, RawSample)
     assert t.values.dtype == np.float32 and t.values.tobytes() == temp.tobytes()
     assert d.values.tobytes() == depth.tobytes()
@@ -79,13 +82,14 @@ def test_raw_temperature_and_depth_are_stored_bit_exact(root: Path) -> None:
 def test_transforms_round_trip_as_4x4_poses(make_episode: MakeEpisode) -> None:
     ep = make_episode(0.2)
     with EpisodeReader.open(ep.path) as r:
-        tf = r.seek(topics.TF, 100_000_000)
+        tf = r.seek(topics.TF, r.time_origin_ns + 100_000_000)
+        sim_s = (tf.t_ns - r.time_origin_ns) * 1e-9 if tf is not None else 0.0
     assert isinstance(tf, TransformsSample)
     assert set(tf.transforms) == {"rgbd_camera", "thermal_camera", "slave_ee"}
     parent, T_world_ee = tf.transforms["slave_ee"]
     assert parent == "world"
     np.testing.assert_allclose(T_world_ee[:3, :3], np.eye(3), atol=1e-12)
-    np.testing.assert_allclose(T_world_ee[:3, 3], 0.3 * np.sin(np.arange(3) + tf.t_ns * 1e-9))
+    np.testing.assert_allclose(T_world_ee[:3, 3], 0.3 * np.sin(np.arange(3) + sim_s))
 
 
 def test_sample_aligns_views_state_and_action_at_the_requested_rate(
@@ -95,7 +99,8 @@ def test_sample_aligns_views_state_and_action_at_the_requested_rate(
     with EpisodeReader.open(ep.path) as r:
         frames = list(r.sample(10.0))
         action_times = [s.t_ns for s in r.iter_topic(topics.ACTION)]
-    assert [f.t_ns for f in frames] == [k * 100_000_000 for k in range(10)]
+        o = r.time_origin_ns
+    assert [f.t_ns - o for f in frames] == [k * 100_000_000 for k in range(10)]
     for f in frames:
         assert set(f.images) == {"rgb", "thermal", "depth"}
         assert all(img.shape == (48, 64, 3) and img.dtype == np.uint8 for img in f.images.values())
@@ -109,7 +114,8 @@ def test_sample_respects_start_and_end(make_episode: MakeEpisode) -> None:
     ep = make_episode(1.0)
     with EpisodeReader.open(ep.path) as r:
         frames = list(r.sample(20.0, start_s=0.25, end_s=0.5, views=("thermal",)))
-    assert [f.t_ns for f in frames] == [250_000_000 + k * 50_000_000 for k in range(6)]
+        o = r.time_origin_ns
+    assert [f.t_ns - o for f in frames] == [250_000_000 + k * 50_000_000 for k in range(6)]
     assert set(frames[0].images) == {"thermal"}
 
 

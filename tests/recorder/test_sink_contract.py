@@ -86,9 +86,11 @@ def test_episode_meta_refuses_unknown_lighting_and_arrays() -> None:
 
 
 def test_episode_meta_keeps_the_thermal_gain_and_reads_old_records_as_auto() -> None:
-    meta = EpisodeMeta(scenario="hot_cold", prompt="p", thermal_gain="ambient")
+    t0 = 1_797_000_000 * 10**9  # Unix ns, December 2026
+    meta = EpisodeMeta(scenario="hot_cold", prompt="p", thermal_gain="ambient", time_origin_ns=t0)
     record = meta.to_record()
     assert record["thermal_gain"] == "ambient"
     assert EpisodeMeta.from_record(record) == meta
-    del record["thermal_gain"]  # an episode recorded before the field existed
-    assert EpisodeMeta.from_record(record).thermal_gain == "auto"
+    del record["thermal_gain"], record["time_origin_ns"]  # recorded before the fields existed
+    old = EpisodeMeta.from_record(record)
+    assert old.thermal_gain == "auto" and old.time_origin_ns == 0
