@@ -124,7 +124,7 @@ class Catalog:
         """Probe a finished episode and upsert its row; labels come from its sidecar."""
         info = probe(path)
         if info.problem or info.meta is None:
-            raise CatalogError(f"{path.name}: {info.problem}")
+            raise CatalogError(f"{path.name}: {info.problem or info.foreign}")
         labels = sidecar.read(path)
         if labels is None:
             labels = sidecar.Labels(note=note)

@@ -54,6 +54,16 @@ class Dataset:
         row = self.catalog.get(ref)
         return row, probe(self.path(row))
 
+    def foreign(self, ref: str) -> EpisodeInfo | None:
+        """The probe of `ref` (a file name in the folder, `.mcap` optional) if another program
+        wrote it, else None."""
+        name = Path(ref).name
+        for candidate in (self.root / name, self.root / f"{name}.mcap"):
+            if candidate.is_file() and candidate.name.endswith(".mcap"):
+                info = probe(candidate)
+                return info if info.foreign else None
+        return None
+
     def label(self, ref: str, *, success: bool, note: str | None = None) -> EpisodeRow:
         return self.catalog.set_label(
             ref, sidecar.SUCCESS if success else sidecar.FAILURE, note=note

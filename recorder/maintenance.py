@@ -12,7 +12,7 @@ from recorder.errors import CatalogError
 from recorder.probe import probe
 from recorder.repair import Recovery, repair_file
 
-OK, IN_PROGRESS, PROBLEM = "ok", "recording", "problem"
+OK, IN_PROGRESS, PROBLEM, FOREIGN = "ok", "recording", "problem", "foreign"
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,8 @@ def check(root: Path, catalog: Catalog | None = None) -> list[Finding]:
         info = probe(path)
         if info.problem:
             out.append(Finding(path, PROBLEM, info.problem, info.repairable))
+        elif info.foreign:  # another program's MCAP: left alone, never catalogued
+            out.append(Finding(path, FOREIGN, info.foreign))
         else:
             note = " (recovered)" if info.recovered else ""
             out.append(
@@ -98,7 +100,8 @@ def rebuild(root: Path, catalog: Catalog) -> tuple[int, list[str]]:
 
 
 def sync(root: Path, catalog: Catalog) -> list[Finding]:
-    """Index healthy files missing from the catalog; returns the findings that need attention."""
+    """Index healthy files missing from the catalog; returns the findings that need attention
+    (status PROBLEM) and the other programs' MCAP files in the folder (status FOREIGN)."""
     known = {row.path for row in catalog.rows()}
     attention = []
     for finding in check(root):
@@ -107,6 +110,6 @@ def sync(root: Path, catalog: Catalog) -> list[Finding]:
                 catalog.index_file(finding.path)
             except CatalogError as exc:
                 attention.append(Finding(finding.path, PROBLEM, str(exc)))
-        elif finding.status == PROBLEM:
+        elif finding.status in (PROBLEM, FOREIGN):
             attention.append(finding)
     return attention

@@ -30,6 +30,7 @@ class EpisodeInfo:
     stopped: str = ""
     problem: str | None = None
     repairable: bool = False
+    foreign: str = ""  # a sound MCAP another program wrote: what the studio can use from it
 
     @property
     def duration_s(self) -> float:
@@ -82,7 +83,7 @@ def probe(path: Path) -> EpisodeInfo:
         messages[ch.topic] = messages.get(ch.topic, 0) + stats.channel_message_counts.get(cid, 0)
         schema = summary.schemas.get(ch.schema_id)
         schemas[ch.topic] = schema.name if schema else ""
-    problem = None
+    problem, foreign = None, ""
     for topic, name in sorted(schemas.items()):
         if name not in topics.KNOWN_SCHEMAS:
             problem = (
@@ -96,8 +97,8 @@ def probe(path: Path) -> EpisodeInfo:
             meta = EpisodeMeta.from_record(meta_records[topics.META_EPISODE])
         except (ValueError, TypeError) as exc:
             problem = problem or f"bad `episode` metadata record: {exc}"
-    else:
-        problem = problem or "no `episode` metadata record (not written by this recorder?)"
+    else:  # not ours, and not broken either: say what of it the studio could use
+        problem, foreign = None, foreign_summary(schemas, messages, stats)
     return EpisodeInfo(
         path=path,
         episode_id=eid,
@@ -109,4 +110,28 @@ def probe(path: Path) -> EpisodeInfo:
         recovered=topics.META_RECOVERY in meta_records,
         stopped=meta_records.get(topics.META_STOPPED, {}).get("reason", ""),
         problem=problem,
+        foreign=foreign,
     )
+
+
+def foreign_summary(schemas: dict[str, str], messages: dict[str, int], stats: object) -> str:
+    """One line on an MCAP that this recorder did not write: what the studio reads of it."""
+    span_s = (getattr(stats, "message_end_time", 0) - getattr(stats, "message_start_time", 0)) / 1e9
+    known = sorted(t for t, name in schemas.items() if name in topics.KNOWN_SCHEMAS)
+    unknown = sorted(f"{t} ({schemas[t] or 'no schema'})" for t in schemas if t not in known)
+    contract = [t for t in known if topics.TOPIC_SCHEMAS.get(t, ("",))[0] == schemas[t]]
+    parts = [
+        f"not a Safe-Night episode (no `episode` record): {len(schemas)} topic(s), "
+        f"{sum(messages.values())} messages, {span_s:.1f} s"
+    ]
+    if known:
+        parts.append(f"schemas the studio decodes: {', '.join(known)}")
+    if unknown:
+        parts.append(f"not decoded: {', '.join(unknown[:4])}{' ...' if len(unknown) > 4 else ''}")
+    need = [topics.SLAVE_JOINT_STATES, topics.CAMERA_RGB]
+    if not all(t in contract for t in need):
+        parts.append(
+            "review, training and export need a Safe-Night recording "
+            f"({' and '.join(need)} with their schemas, and the `episode` record)"
+        )
+    return "; ".join(parts)

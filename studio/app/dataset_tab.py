@@ -19,6 +19,7 @@ import viser
 from recorder import Dataset
 from recorder.catalog import EpisodeRow
 from recorder.export.lerobot import ExportConfig, export_lerobot
+from recorder.maintenance import FOREIGN
 from studio.app.control import Control, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.fields import plain
@@ -185,10 +186,18 @@ class DatasetTab:
         """(worker) Re-read the catalog (indexes files it has not seen) and redraw the list."""
         rows, attention = self.dataset.episodes()
         self._rows = rows
-        self.list_md.content = table(rows) + (
-            f"\n\n{len(attention)} file(s) need `safenight dataset check --repair`"
-            if attention
-            else ""
+        problems = sum(f.status != FOREIGN for f in attention)
+        foreign = len(attention) - problems
+        repair = f"\n\n{problems} file(s) need `safenight dataset check --repair`"
+        self.list_md.content = (
+            table(rows)
+            + (repair if problems else "")
+            + (
+                f"\n\n{foreign} other MCAP file(s) here are not Safe-Night episodes "
+                "(`safenight dataset list` says what they hold)"
+                if foreign
+                else ""
+            )
         )
         ids = tuple(r.episode_id for r in rows) or (NONE,)
         current = self.pick.value

@@ -79,12 +79,23 @@ def _row_dict(row: Any) -> dict[str, Any]:
 
 
 def _list(ds: Any, args: argparse.Namespace) -> int:
+    from recorder.maintenance import FOREIGN
+
     rows, attention = ds.episodes(label=args.label)
     if args.json:
         out = {
             "dir": str(ds.root),
             "episodes": [_row_dict(r) for r in rows],
-            "problems": [{"file": f.path.name, "message": f.message} for f in attention],
+            "problems": [
+                {"file": f.path.name, "message": f.message}
+                for f in attention
+                if f.status != FOREIGN
+            ],
+            "foreign": [
+                {"file": f.path.name, "message": f.message}
+                for f in attention
+                if f.status == FOREIGN
+            ],
         }
         print(json.dumps(out))
         return 0
@@ -97,16 +108,28 @@ def _list(ds: Any, args: argparse.Namespace) -> int:
         )
     if not rows:
         print(f"no episodes in {ds.root}")
-    if attention:
+    for f in attention:
+        if f.status == FOREIGN:
+            print(f"{f.path.name}: {f.message}")
+    problems = [f for f in attention if f.status != FOREIGN]
+    if problems:
         print(
-            f"{len(attention)} file(s) need attention; run `safenight dataset check {ds.root}`",
+            f"{len(problems)} file(s) need attention; run `safenight dataset check {ds.root}`",
             file=sys.stderr,
         )
     return 0
 
 
 def _show(ds: Any, args: argparse.Namespace) -> int:
-    row, info = ds.show(args.episode)
+    from recorder.errors import CatalogError
+
+    try:
+        row, info = ds.show(args.episode)
+    except CatalogError:
+        info = ds.foreign(args.episode)
+        if info is None:
+            raise
+        return _show_foreign(info, as_json=args.json)
     meta = asdict(info.meta) if info.meta else {}
     if args.json:
         print(json.dumps({"episode": _row_dict(row), "metadata": meta, "schemas": info.schemas}))
@@ -117,6 +140,18 @@ def _show(ds: Any, args: argparse.Namespace) -> int:
     for key, value in meta.items():
         print(f"  {key}: {value}")
     for topic, count in sorted(row.messages.items()):
+        print(f"  {topic:38s} {count:8d}  {info.schemas.get(topic, '')}")
+    return 0
+
+
+def _show_foreign(info: Any, *, as_json: bool) -> int:
+    """Another program's MCAP: what it holds and what the studio can use of it."""
+    if as_json:
+        out = {"file": info.path.name, "foreign": info.foreign, "schemas": info.schemas}
+        print(json.dumps({**out, "messages": info.messages, "duration_s": info.duration_s}))
+        return 0
+    print(f"{info.path.name}: {info.foreign}")
+    for topic, count in sorted(info.messages.items()):
         print(f"  {topic:38s} {count:8d}  {info.schemas.get(topic, '')}")
     return 0
 

@@ -52,9 +52,10 @@ def test_check_gives_each_damaged_file_a_clear_message(
     assert found[files["truncated"].name].repairable
     assert "empty file (0 bytes)" in found[files["empty"].name].message
     assert "not an MCAP file" in found[files["text"].name].message
-    alien = found[files["alien"].name].message
-    assert "unknown schema 'acme.LidarSweep' on topic '/lidar'" in alien
-    assert "foxglove.JointStates" in alien  # says what is accepted
+    alien = found[files["alien"].name]  # sound, but another program's: explained, not a problem
+    assert alien.status == "foreign" and "not a Safe-Night episode" in alien.message
+    assert "not decoded: /lidar (acme.LidarSweep)" in alien.message
+    assert "/slave/joint_states" in alien.message  # says what the studio needs
     assert not any(found[files[k].name].repairable for k in ("empty", "text", "alien"))
 
 
@@ -64,12 +65,13 @@ def test_cli_check_reports_and_list_does_not_crash(
     files = _damage(root, make_episode)
     assert main(["dataset", "check", str(root)]) == 1
     out = capsys.readouterr().out
-    for key in ("truncated", "empty", "text", "alien"):
+    for key in ("truncated", "empty", "text"):
         assert f"{files[key].name}: problem:" in out
+    assert f"{files['alien'].name}: foreign: not a Safe-Night episode" in out
     assert main(["dataset", "list", str(root)]) == 0
     captured = capsys.readouterr()
     assert files["good"].stem in captured.out
-    assert "4 file(s) need attention" in captured.err
+    assert "3 file(s) need attention" in captured.err
 
 
 def test_reader_refuses_a_damaged_file_with_the_reason(

@@ -74,3 +74,63 @@ def test_user_errors_print_one_line_and_exit_2(
     assert "no dataset folder" in capsys.readouterr().err
     assert main(["dataset", "export", str(root), "--format", "lerobot", "--out", "x"]) == 2
     assert "--success" in capsys.readouterr().err
+
+
+def _other_programs_files(root: Path) -> dict[str, bytes]:
+    """A Foxglove-schema recording written by foxglove-sdk, and one with a schema nobody knows."""
+    import foxglove
+    from foxglove import messages
+    from mcap.writer import Writer
+
+    root.mkdir(parents=True, exist_ok=True)
+    sdk = foxglove.open_mcap(str(root / "bench_cam.mcap"))
+    for i in range(5):
+        image = messages.CompressedImage(frame_id="cam", format="jpeg", data=bytes([255, 216, i]))
+        foxglove.log("/camera", image, log_time=1_797_000_000_000_000_000 + i * 10**8)
+    sdk.close()
+    with open(root / "drive.mcap", "wb") as f:
+        w = Writer(f)
+        w.start()
+        cid = w.register_channel(
+            "/imu", "json", w.register_schema("sensor.Imu", "jsonschema", b"{}")
+        )
+        for i in range(20):
+            w.add_message(cid, i * 10**7, b'{"ax": 0}', i * 10**7)
+        w.finish()
+    return {name: (root / name).read_bytes() for name in ("bench_cam.mcap", "drive.mcap")}
+
+
+def test_other_programs_mcap_files_are_explained_in_one_line_and_left_alone(
+    root: Path, make_episode: MakeEpisode, capsys: pytest.CaptureFixture[str]
+) -> None:
+    make_episode(0.3)
+    before = _other_programs_files(root)
+    d = str(root)
+
+    assert main(["dataset", "list", d]) == 0
+    out = capsys.readouterr()
+    lines = {line.split(":")[0]: line for line in out.out.splitlines() if ".mcap:" in line}
+    assert set(lines) == {"bench_cam.mcap", "drive.mcap"}
+    assert "not a Safe-Night episode" in lines["bench_cam.mcap"]
+    assert "decodes: /camera" in lines["bench_cam.mcap"]  # foxglove.CompressedImage
+    assert "not decoded: /imu (sensor.Imu)" in lines["drive.mcap"]
+    assert "need attention" not in out.err  # nothing is broken
+
+    assert main(["dataset", "list", d, "--json"]) == 0
+    listed = _json(capsys)
+    assert [e["episode_id"] for e in listed["episodes"]] == ["episode_000000"]
+    assert {f["file"] for f in listed["foreign"]} == set(before) and listed["problems"] == []
+
+    assert main(["dataset", "show", d, "bench_cam"]) == 0
+    shown = capsys.readouterr().out
+    assert shown.startswith("bench_cam.mcap: not a Safe-Night episode")
+    assert "foxglove.CompressedImage" in shown
+    assert main(["dataset", "show", d, "drive.mcap", "--json"]) == 0
+    assert _json(capsys)["schemas"] == {"/imu": "sensor.Imu"}
+
+    assert main(["dataset", "check", d, "--repair", "--rebuild"]) == 0  # exit 0: nothing broken
+    assert "foreign" in capsys.readouterr().out
+    after = {p.name: p.read_bytes() for p in root.iterdir() if p.suffix == ".mcap"}
+    assert {k: after[k] for k in before} == before  # untouched, never renamed or catalogued
+    assert main(["dataset", "list", d, "--json"]) == 0
+    assert [e["episode_id"] for e in _json(capsys)["episodes"]] == ["episode_000000"]
