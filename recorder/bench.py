@@ -18,7 +18,8 @@ import numpy as np
 from recorder import topics
 from recorder.config import RecorderConfig
 from recorder.dataset import Dataset
-from recorder.export.lerobot import ExportConfig, export_lerobot
+from recorder.export.formats import EXPORTERS
+from recorder.export.frames import ExportConfig
 from recorder.metadata import EpisodeMeta
 from recorder.reader import EpisodeReader
 from recorder.recorder import Recorder
@@ -76,9 +77,12 @@ def bench_record(*, quick: bool = False) -> dict[str, Any]:
                 ep.seek(topics.SLAVE_JOINT_STATES, mid)
             opens.append((time.perf_counter() - s) * 1e3)
 
+        exports = {}
         with Dataset.open(root) as ds:
             ds.label(summary.episode_id, success=True)
-            exp = export_lerobot(ds, Path(tmp) / "lerobot", ExportConfig(fps=30))
+            for name, export in EXPORTERS.items():
+                exp = export(ds, Path(tmp) / name, ExportConfig(fps=30), None)
+                exports[name] = exp
 
         stall = _stall(Path(tmp) / "stall", 2.0 if quick else 5.0)
     return {
@@ -93,7 +97,8 @@ def bench_record(*, quick: bool = False) -> dict[str, Any]:
         "mb_per_episode_minute": size / 1e6 / duration * 60.0,
         "open_and_seek_middle_ms": statistics.median(opens),
         "open_and_seek_middle_max_ms": max(opens),
-        "export_frames": exp.frames,
-        "export_frames_per_s": exp.frames_per_s,
+        "export_frames": exports["lerobot"].frames,
+        "export_frames_per_s": exports["lerobot"].frames_per_s,  # v2.1
+        "export_v3_frames_per_s": exports["lerobot-v3"].frames_per_s,
         **stall,
     }

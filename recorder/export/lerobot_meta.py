@@ -101,16 +101,22 @@ def modality(views: list[str]) -> dict[str, Any]:
     }
 
 
+QUANTILES = (1, 10, 50, 90, 99)  # LeRobot v3.0's q01 ... q99 (quantile normalisation)
+
+
 def array_stats(x: np.ndarray) -> dict[str, list[Any]]:
-    """min/max/mean/std over axis 0 of (N, D) values, as LeRobot's episodes_stats.jsonl."""
+    """min/max/mean/std/quantiles over axis 0 of (N, D) values, as LeRobot's episode stats."""
     x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)
-    return {
+    out: dict[str, list[Any]] = {
         "min": x.min(0).tolist(),
         "max": x.max(0).tolist(),
         "mean": x.mean(0).tolist(),
         "std": x.std(0).tolist(),
         "count": [len(x)],
     }
+    for q in QUANTILES:
+        out[f"q{q:02d}"] = np.quantile(x, q / 100, axis=0).tolist()
+    return out
 
 
 def image_stats(frames: list[np.ndarray]) -> dict[str, list[Any]]:
@@ -120,19 +126,23 @@ def image_stats(frames: list[np.ndarray]) -> dict[str, list[Any]]:
     def shaped(v: np.ndarray) -> list[Any]:
         return v.reshape(3, 1, 1).tolist()  # type: ignore[no-any-return]
 
-    return {
+    out = {
         "min": shaped(x.min((0, 1, 2))),
         "max": shaped(x.max((0, 1, 2))),
         "mean": shaped(x.mean((0, 1, 2))),
         "std": shaped(x.std((0, 1, 2))),
         "count": [len(frames)],
     }
+    pixels = x.reshape(-1, 3)
+    for q in QUANTILES:
+        out[f"q{q:02d}"] = shaped(np.quantile(pixels, q / 100, axis=0))
+    return out
 
 
 def aggregate_stats(per_episode: list[dict[str, dict[str, list[Any]]]]) -> dict[str, Any]:
     """Dataset-wide stats (meta/stats.json) from per-episode ones, as LeRobot aggregates them:
     min of mins, max of maxes, count-weighted mean, pooled variance
-    `sum_i n_i (std_i^2 + (mean_i - mean)^2) / sum_i n_i`."""
+    `sum_i n_i (std_i^2 + (mean_i - mean)^2) / sum_i n_i`, count-weighted quantiles."""
     out: dict[str, Any] = {}
     for key in per_episode[0] if per_episode else ():
         eps = [e[key] for e in per_episode]
@@ -149,4 +159,7 @@ def aggregate_stats(per_episode: list[dict[str, dict[str, list[Any]]]]) -> dict[
             "std": np.sqrt(var).tolist(),
             "count": [int(n.sum())],
         }
+        for q in (k for k in eps[0] if k[0] == "q" and all(k in e for e in eps)):
+            qs = np.stack([np.asarray(e[q], np.float64) for e in eps])
+            out[key][q] = (w * qs).sum(0).tolist()
     return out

@@ -2,7 +2,7 @@
 labelling (success / failure, note, trim), delete to trash/, and export to LeRobot.
 
 Callbacks queue jobs on the tab's workers (catalog edits and review on one, export on another);
-the workers use `recorder.Dataset` / `EpisodeReader` / `export_lerobot` as the CLI does.
+the workers use `recorder.Dataset` / `EpisodeReader` / the exporters as the CLI does.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ import viser
 
 from recorder import Dataset
 from recorder.catalog import EpisodeRow
-from recorder.export.lerobot import ExportConfig, export_lerobot
+from recorder.export import FORMATS
+from recorder.export.formats import exporter
+from recorder.export.frames import ExportConfig
 from recorder.maintenance import FOREIGN
 from studio.app.control import Control, from_client, set_value
 from studio.app.episode_view import EpisodeView
@@ -34,6 +36,9 @@ NONE = "(none)"
 PLAY_HZ = 10.0
 REVIEW_VIEWS = ("rgb", "thermal", "depth")
 PANE_KEYS = tuple(f"review_{v}" for v in REVIEW_VIEWS)  # on the pane stream
+
+
+_FORMAT_HINT = "; ".join(f"{name}: {what}" for name, what in FORMATS.items())
 
 
 class ExportCancelledError(Exception):
@@ -97,6 +102,9 @@ class DatasetTab:
             self.delete = gui.add_button("Delete (to trash/)", color="gray", icon=viser.Icon.TRASH)
         with gui.add_folder("Export to LeRobot"):
             self.export_name = gui.add_text("Export name", initial_value="lerobot")
+            self.export_format = gui.add_dropdown(
+                "Format", tuple(FORMATS), initial_value="lerobot", hint=_FORMAT_HINT
+            )
             self.export_all = gui.add_checkbox(
                 "All episodes (not only success)", initial_value=False
             )
@@ -278,7 +286,8 @@ class DatasetTab:
         t0 = time.monotonic()
         try:
             set_value(self.export_bar, 0.0)
-            s = export_lerobot(self.dataset, out, ExportConfig(labels=labels), progress)
+            write = exporter(self.export_format.value)
+            s = write(self.dataset, out, ExportConfig(labels=labels), progress)
             self.export_md.content = f"wrote {s.episodes} episodes, {s.frames} frames to `{out}`"
             self.state.notify(
                 "Export finished", f"{out} in {time.monotonic() - t0:.1f} s", color="green"

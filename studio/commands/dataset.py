@@ -9,6 +9,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from recorder.export import FORMATS
 from studio.errors import StudioError
 
 VERBS = ("list", "show", "label", "trim", "delete", "check", "export")
@@ -54,9 +55,14 @@ def register(sub: Any) -> None:
     v.add_argument("--rebuild", action="store_true", help="re-create catalog.db from the files")
     v.add_argument("--json", action="store_true")
 
-    v = verbs.add_parser("export", help="write a LeRobot v2.1 dataset (+ GR00T modality.json)")
+    v = verbs.add_parser("export", help="write a LeRobot dataset (v2.1 + GR00T, or v3.0)")
     v.add_argument("dir", type=Path)
-    v.add_argument("--format", required=True, choices=("lerobot",))
+    v.add_argument(
+        "--format",
+        required=True,
+        choices=tuple(FORMATS),
+        help="; ".join(f"{name}: {what}" for name, what in FORMATS.items()),
+    )
     v.add_argument("--out", required=True, type=Path, help="a new (or empty) folder")
     v.add_argument("--fps", type=int, default=30, help="export rate, whole Hz (default 30)")
     v.add_argument("--all", action="store_true", help="all episodes, not only successful ones")
@@ -225,7 +231,8 @@ def _check(ds: Any, args: argparse.Namespace) -> int:
 def _export(ds: Any, args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
-    from recorder.export.lerobot import ExportConfig, export_lerobot
+    from recorder.export.formats import exporter
+    from recorder.export.frames import ExportConfig
 
     labels = ("success", "failure", "unlabelled") if args.all else ("success",)
     views = tuple(v.strip() for v in args.views.split(",") if v.strip())
@@ -236,7 +243,7 @@ def _export(ds: Any, args: argparse.Namespace) -> int:
         def step(row: Any, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total, description=f"exported {row.episode_id}")
 
-        summary = export_lerobot(ds, args.out, cfg, progress=step)
+        summary = exporter(args.format)(ds, args.out, cfg, step)
     print(
         f"exported {summary.episodes} episode(s), {summary.frames} frames at {args.fps:g} fps "
         f"to {summary.out} ({summary.frames_per_s:.0f} frames/s)"

@@ -14,7 +14,7 @@ from google.protobuf import descriptor_pool, message_factory
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.reader import make_reader
 
-from recorder import Dataset, EpisodeSummary, Recorder, RecorderError
+from recorder import Dataset, EpisodeReader, EpisodeSummary, Recorder, RecorderError, topics
 from recorder.export.lerobot import ExportConfig, export_lerobot
 from recorder.synthetic import example_meta
 
@@ -162,3 +162,74 @@ def test_exported_frames_start_at_the_first_recorded_state_with_stats_and_plain_
         assert not stream.codec_context.has_b_frames  # no reordering signalled
         packets = [p for p in c.demux(stream) if p.size]
         assert all(p.pts == p.dts for p in packets) and packets[0].dts == 0
+
+
+def test_v3_export_concatenates_episodes_and_says_where_each_one_is(
+    root: Path, tmp_path: Path, make_episode: MakeEpisode
+) -> None:
+    """Checked as LeRobot v3.0 reads it: episode rows -> data rows and video time ranges."""
+    from recorder.export.lerobot_v3 import export_lerobot_v3
+
+    ok1 = make_episode(1.0, prompt="pick up the hot cup")
+    bad = make_episode(0.4)
+    ok2 = make_episode(1.0, prompt="put the cold can away")
+    out = tmp_path / "v3"
+    with Dataset.open(root) as ds:
+        ds.label(ok1.episode_id, success=True)
+        ds.label(bad.episode_id, success=False)
+        ds.label(ok2.episode_id, success=True)
+        ds.trim(ok2.episode_id, 0.5, None)  # its first frame differs from ok1's
+        summary = export_lerobot_v3(ds, out, ExportConfig(fps=10))
+    info = json.loads((out / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 10
+    assert info["total_episodes"] == summary.episodes == 2 and info["total_tasks"] == 2
+    assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+
+    episodes = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    data = pq.read_table(out / "data/chunk-000/file-000.parquet")
+    assert [e["length"] for e in episodes] == [10, 5]  # 0.0 .. 0.9 s; 0.5 .. 0.9 s (trim)
+    assert data.num_rows == info["total_frames"] == 15
+    assert data.column("index").to_pylist() == list(range(15))
+    tasks = pq.read_table(out / "meta/tasks.parquet")
+    assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["__index_level_0__"]
+    names = dict(
+        zip(
+            tasks.column("__index_level_0__").to_pylist(),
+            tasks.column("task_index").to_pylist(),
+            strict=True,
+        )
+    )
+    for e, mcap in zip(episodes, (ok1.path, ok2.path), strict=True):
+        rows = data.slice(e["dataset_from_index"], e["dataset_to_index"] - e["dataset_from_index"])
+        assert set(rows.column("episode_index").to_pylist()) == {e["episode_index"]}
+        assert set(rows.column("task_index").to_pylist()) == {names[e["tasks"][0]]}
+        state = np.array(rows.column("observation.state").to_pylist())
+        np.testing.assert_allclose(e["stats/observation.state/mean"], state.mean(0), rtol=1e-5)
+        if e["episode_index"] == 0:
+            np.testing.assert_allclose(state[0, :7], _first_slave_position(mcap), atol=1e-6)
+    for view in ("rgb", "thermal", "depth"):
+        key = f"observation.images.{view}"
+        with av.open(str(out / f"videos/{key}/chunk-000/file-000.mp4")) as c:
+            stream = c.streams.video[0]
+            frames = [
+                (float(f.pts * stream.time_base), f.to_ndarray(format="rgb24"))
+                for f in c.decode(stream)
+            ]
+        assert len(frames) == 15
+        for e in episodes:
+            t0, t1 = e[f"videos/{key}/from_timestamp"], e[f"videos/{key}/to_timestamp"]
+            inside = [img for t, img in frames if t0 - 1e-4 <= t < t1 - 1e-4]
+            assert len(inside) == e["length"]  # the episode's frames are exactly its range
+            if view == "rgb":  # and they are the recorded images (H.264 of the JPEG)
+                mcap = (ok1, ok2)[e["episode_index"]].path
+                start_s = 0.5 * e["episode_index"]
+                with EpisodeReader.open(mcap) as r:
+                    shot = r.seek(topics.CAMERA_RGB, r.start_ns + int(start_s * 1e9))
+                assert shot is not None
+                assert np.abs(inside[0].astype(int) - shot.image.astype(int)).mean() < 4.0
+    first_of = {
+        e["episode_index"]: e["videos/observation.images.rgb/from_timestamp"] for e in episodes
+    }
+    assert first_of == {0: 0.0, 1: 1.0}
+    stats = json.loads((out / "meta/stats.json").read_text())
+    assert stats["observation.state"]["count"] == [15] and "q01" in stats["action"]
