@@ -31,6 +31,7 @@ from recorder.messages import (
     Sample,
     TransformsSample,
 )
+from recorder.scene import decode_scene
 
 RAW_ENCODING = "32FC1"
 
@@ -260,6 +261,7 @@ DECODERS: dict[str, Callable[[int, bytes], Any]] = {
     topics.SCHEMA_TRANSFORMS: _transforms,
     topics.SCHEMA_ACTION: _action,
     topics.SCHEMA_SAFETY_FILTER: _safety,
+    topics.SCHEMA_SCENE_UPDATE: decode_scene,
 }
 
 

@@ -78,6 +78,14 @@ class SafetySample:
     touched: tuple[str, ...] = ()  # robot geom / obstacle pairs inside each other meanwhile
 
 
+@dataclass(frozen=True)
+class SceneSample:
+    """A `/robot` message: entity (link frame id) -> (meshes, triangles)."""
+
+    t_ns: int
+    entities: dict[str, tuple[int, int]] = field(default_factory=dict)
+
+
 Sample = (
     JointSample
     | ImageSample
@@ -86,4 +94,5 @@ Sample = (
     | CalibrationSample
     | TransformsSample
     | SafetySample
+    | SceneSample
 )

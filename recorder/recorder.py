@@ -26,6 +26,7 @@ from recorder.catalog import Catalog
 from recorder.config import RecorderConfig
 from recorder.errors import RecorderError, RecordingStoppedError
 from recorder.metadata import EpisodeMeta
+from recorder.scene import MeshPart
 from recorder.writer import EpisodeWriter
 
 log = logging.getLogger(__name__)
@@ -221,25 +222,41 @@ class Recorder:
     def add_transforms(
         self,
         t_ns: int,
-        T_parent_frames: Mapping[str, np.ndarray],
+        T_parent_frames: Mapping[str, np.ndarray | tuple[str, np.ndarray]],
         *,
         parent: str = topics.FRAME_WORLD,
         static: bool = False,
     ) -> bool:
-        """Poses of frames (e.g. rgbd_camera, thermal_camera, slave_ee) in `parent`: 4x4 [m].
+        """Poses of frames (e.g. rgbd_camera, thermal_camera, slave_ee) in `parent`: 4x4 [m];
+        a value `(other_parent, T)` gives that frame its own parent (a link in the arm's tree).
 
         `static` frames (the cameras) are written now and again in every later `/tf` message
         of the episode, so a viewer that seeks anywhere has them."""
         tfs: dict[str, tuple[str, np.ndarray]] = {}
-        for child, M in T_parent_frames.items():
+        for child, value in T_parent_frames.items():
+            own, M = value if isinstance(value, tuple) else (parent, value)
             Mm = np.array(M, dtype=np.float64)
             if Mm.shape != (4, 4):
-                raise ValueError(f"T_{parent}_{child} must have shape (4, 4), got {Mm.shape}")
-            tfs[child] = (parent, Mm)
+                raise ValueError(f"T_{own}_{child} must have shape (4, 4), got {Mm.shape}")
+            tfs[child] = (own, Mm)
         if static:
             self._static_tf.update(tfs)
         tfs = {**self._static_tf, **tfs}
         return self._submit(("tf", topics.TF, t_ns, tfs), 200 * len(tfs))
+
+    def add_robot_model(self, t_ns: int, parts: Sequence[MeshPart]) -> bool:
+        """The robot's meshes on its link frames (`/robot`), once per episode: each part moves
+        with its `frame_id` on `/tf`, which add_transforms must then carry at camera rate."""
+        parts = list(parts)
+        for p in parts:
+            v, f = np.asarray(p.vertices), np.asarray(p.faces)
+            if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+                raise ValueError(
+                    f"mesh of {p.frame_id!r}: vertices (V, 3) and faces (F, 3) expected, got "
+                    f"{v.shape} and {f.shape}"
+                )
+        nbytes = sum(50 * len(p.faces) for p in parts)
+        return self._submit(("robot", topics.ROBOT, t_ns, parts), nbytes)
 
     def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool:
         """Action at the policy rate: (7,) = EE delta [m] (3), axis-angle [rad] (3), gripper."""

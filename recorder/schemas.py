@@ -15,6 +15,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.descriptor import FileDescriptor
 from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
 
@@ -26,6 +27,7 @@ PROTO_CLASSES: dict[str, Any] = {
     topics.SCHEMA_RAW_IMAGE: RawImage,
     topics.SCHEMA_CALIBRATION: CameraCalibration,
     topics.SCHEMA_TRANSFORMS: FrameTransforms,
+    topics.SCHEMA_SCENE_UPDATE: SceneUpdate,
 }
 
 _VEC = {"type": "array", "items": {"type": "number"}}

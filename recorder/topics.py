@@ -21,6 +21,7 @@ TF: Final = "/tf"
 CALIBRATION_RGBD: Final = "/camera/rgbd_camera/calibration"
 CALIBRATION_THERMAL: Final = "/camera/thermal_camera/calibration"
 SAFETY_FILTER: Final = "/safety/filter"
+ROBOT: Final = "/robot"  # the slave arm's meshes on its link frames (foxglove.SceneUpdate)
 
 # Frame ids. RGB and depth come from one RGB-D camera; thermal from its own LWIR camera.
 FRAME_WORLD: Final = "world"
@@ -54,6 +55,7 @@ SCHEMA_COMPRESSED_IMAGE: Final = "foxglove.CompressedImage"
 SCHEMA_RAW_IMAGE: Final = "foxglove.RawImage"
 SCHEMA_CALIBRATION: Final = "foxglove.CameraCalibration"
 SCHEMA_TRANSFORMS: Final = "foxglove.FrameTransforms"
+SCHEMA_SCENE_UPDATE: Final = "foxglove.SceneUpdate"
 SCHEMA_ACTION: Final = "safenight.Action"
 SCHEMA_SAFETY_FILTER: Final = "safenight.SafetyFilter"
 
@@ -72,6 +74,7 @@ TOPIC_SCHEMAS: Final[dict[str, tuple[str, str]]] = {
     CALIBRATION_RGBD: (SCHEMA_CALIBRATION, PROTOBUF),
     CALIBRATION_THERMAL: (SCHEMA_CALIBRATION, PROTOBUF),
     SAFETY_FILTER: (SCHEMA_SAFETY_FILTER, JSON),
+    ROBOT: (SCHEMA_SCENE_UPDATE, PROTOBUF),
 }
 KNOWN_SCHEMAS: Final[frozenset[str]] = frozenset(s for s, _ in TOPIC_SCHEMAS.values())
 

@@ -33,6 +33,7 @@ from recorder import codec, topics
 from recorder.backlog import Backlog
 from recorder.config import RecorderConfig
 from recorder.metadata import EpisodeMeta
+from recorder.scene import encode_scene
 from recorder.schemas import schema_payload
 
 log = logging.getLogger(__name__)
@@ -189,6 +190,8 @@ class EpisodeWriter:
             self._hold(topic, t_ns, codec.encode_action(item[3]))
         elif kind == "safety":
             self._hold(topic, t_ns, codec.encode_safety(*item[3:]))
+        elif kind == "robot":
+            self._hold(topic, t_ns, encode_scene(t_ns, item[3]))
         else:  # pragma: no cover - internal misuse
             raise AssertionError(f"unknown queue item kind {kind!r}")
 

@@ -25,7 +25,7 @@ from recorder import Recorder, RecorderError
 from studio.sim.scene import World
 from studio.sim.sensors import CameraModel, Frames
 from studio.teleop.episode import episode_meta
-from studio.teleop.sink import offer_frames
+from studio.teleop.sink import offer_episode_start, offer_frames
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +57,12 @@ class OffsetSink:
         t = self._t(t_ns)
         return t >= 0 and self.recorder.add_camera_frames(t, **views)
 
-    def add_transforms(self, t_ns: int, T_parent_frames: Mapping[str, np.ndarray], **kw: Any):
+    def add_transforms(
+        self,
+        t_ns: int,
+        T_parent_frames: Mapping[str, np.ndarray | tuple[str, np.ndarray]],
+        **kw: Any,
+    ) -> bool:
         t = self._t(t_ns)
         return t >= 0 and self.recorder.add_transforms(t, T_parent_frames, **kw)
 
@@ -88,28 +93,24 @@ class LiveRecording:
         with self.lock:
             self.recorder.begin_episode(episode_meta(world, operator=operator))
             sink = OffsetSink(self.recorder, t0_ns)
-            for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
-                cam = cameras[view]
-                self.recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
-            self.recorder.add_transforms(
-                0,
-                {
-                    "rgbd_camera": cameras["rgb"].T_world_camera,
-                    "thermal_camera": cameras["thermal"].T_world_camera,
-                },
-                static=True,
-            )
+            offer_episode_start(self.recorder, world, cameras)
             self.sink = sink
         return sink
 
-    def add_frames(self, t_session_ns: int, T_world_ee: np.ndarray, frames: Frames) -> None:
-        """(sensor thread) one camera tick of the open episode, if any."""
+    def add_frames(
+        self,
+        t_session_ns: int,
+        transforms: Mapping[str, np.ndarray | tuple[str, np.ndarray]],
+        frames: Frames,
+    ) -> None:
+        """(sensor thread) one camera tick of the open episode, if any: its views and its
+        `/tf` frames (studio.sim.robot_frames.tf_frames)."""
         with self.lock:
             sink = self.sink
             if sink is None:
                 return
             offer_frames(sink, t_session_ns, frames)
-            sink.add_transforms(t_session_ns, {"slave_ee": T_world_ee})
+            sink.add_transforms(t_session_ns, transforms)
 
     def end(self, *, keep: bool, wait: bool = False) -> None:
         """Close the open episode (saved, or discarded to trash/) on a saver thread."""

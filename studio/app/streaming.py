@@ -22,6 +22,7 @@ import numpy as np
 from studio.app.physics import PhysicsThread
 from studio.app.recording import LiveRecording
 from studio.app.state import StudioState
+from studio.sim.robot_frames import tf_frames
 from studio.sim.scene import World
 from studio.sim.sensors import CameraModel, Frames, SensorRig
 from studio.teleop.rates import CAMERA_HZ
@@ -94,13 +95,14 @@ class SensorThread(threading.Thread):
                     continue
                 snap = world.snapshot()
                 t_session_ns = ph.session.t_ns
-                T_world_ee = ph.session.T_base_slave_tcp()
                 if self.state.master_target_version != target_version:
                     target_version = self.state.master_target_version
                     T_target = ph.T_world_master_base() @ ph.session.master.T_base_target
             frames = rig.render(snap, k)
             k += 1
-            self.recording.add_frames(t_session_ns, T_world_ee, frames)
+            if self.recording.sink is not None:
+                tf = tf_frames(world.model, snap, world.slave.tcp_site)
+                self.recording.add_frames(t_session_ns, tf, frames)
             n_fps += 1
             if time.perf_counter() - t_fps >= 1.0:
                 fps = n_fps / (time.perf_counter() - t_fps)

@@ -32,11 +32,12 @@ from policy.safety.result import FilterResult
 from recorder import Recorder
 from studio.sim.clearance import VIOLATION_TOLERANCE_M, Clearance, Depth
 from studio.sim.guard import scenario_filter
+from studio.sim.robot_frames import tf_frames
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.episode import episode_meta
 from studio.teleop.rates import POLICY_EVERY, STEP_NS, camera_due
-from studio.teleop.sink import offer_frames, offer_slave_state
+from studio.teleop.sink import offer_episode_start, offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
 EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.01}
@@ -138,18 +139,7 @@ class Rollout:
             recorder.begin_episode(
                 replace(meta, variant=str(getattr(policy, "variant", "")), checkpoint=checkpoint)
             )
-            cams = self.rig.cameras()
-            for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
-                cam = cams[view]
-                recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
-            recorder.add_transforms(
-                0,
-                {
-                    "rgbd_camera": cams["rgb"].T_world_camera,
-                    "thermal_camera": cams["thermal"].T_world_camera,
-                },
-                static=True,
-            )
+            offer_episode_start(recorder, self.world, self.rig.cameras())
 
     @property
     def t_ns(self) -> int:
@@ -163,7 +153,8 @@ class Rollout:
         self._frame_index += 1
         if self.recorder is not None:
             offer_frames(self.recorder, self.t_ns, frames)
-            self.recorder.add_transforms(self.t_ns, {"slave_ee": self.world.T_base_slave_tcp()})
+            w = self.world
+            self.recorder.add_transforms(self.t_ns, tf_frames(w.model, w.data, w.slave.tcp_site))
         return frames
 
     def step(self) -> RolloutStep:

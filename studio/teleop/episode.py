@@ -19,6 +19,7 @@ from studio.sim.render_thread import RenderThread
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.scripted import expert_for
 from studio.teleop.session import TeleopSession
+from studio.teleop.sink import offer_episode_start
 
 log = logging.getLogger(__name__)
 SETTLE_S = 0.3
@@ -73,17 +74,7 @@ def run_scripted_episode(
         if recorder is not None:
             recorder.begin_episode(episode_meta(world, operator=expert.name))
             if rig is not None:
-                for view, frame in (("rgb", "rgbd_camera"), ("thermal", "thermal_camera")):
-                    cam = rig.cameras()[view]
-                    recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
-                recorder.add_transforms(
-                    0,
-                    {
-                        "rgbd_camera": rig.camera_pose("rgbd_camera"),
-                        "thermal_camera": rig.camera_pose("thermal_camera"),
-                    },
-                    static=True,
-                )
+                offer_episode_start(recorder, world, rig.cameras())
         h_min, contacts = [np.inf], set()
 
         def check() -> None:  # the filter's model, and real contact with the obstacles (MuJoCo)

@@ -23,6 +23,7 @@ import numpy as np
 
 from policy.safety.panda import end_effector
 from studio.sim.render_thread import RenderThread
+from studio.sim.robot_frames import tf_frames
 from studio.sim.scene import World
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.actions import ee_delta_action
@@ -106,7 +107,8 @@ class TeleopSession:
     def _render(self, t_ns: int) -> None:
         sensors = self.sensors
         if self.sink is not None:
-            self.sink.add_transforms(t_ns, {"slave_ee": self.T_base_slave_tcp()})
+            world = self.world
+            self.sink.add_transforms(t_ns, tf_frames(world.model, world.data, world.slave.tcp_site))
         if isinstance(sensors, RenderThread):
             self._deliver(sensors.submit(self.world.data, self._frame_index, t_ns))
         else:

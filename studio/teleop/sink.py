@@ -11,8 +11,10 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
+from recorder import Recorder, topics
+from studio.sim.robot_frames import robot_parts
 from studio.sim.scene import World
-from studio.sim.sensors import Frames
+from studio.sim.sensors import CameraModel, Frames
 
 
 class TeleopSink(Protocol):
@@ -41,7 +43,11 @@ class TeleopSink(Protocol):
     ) -> bool: ...
 
     def add_transforms(
-        self, t_ns: int, T_parent_frames: Mapping[str, np.ndarray], *, parent: str = ...
+        self,
+        t_ns: int,
+        T_parent_frames: Mapping[str, np.ndarray | tuple[str, np.ndarray]],
+        *,
+        parent: str = ...,
     ) -> bool: ...
 
     def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool: ...
@@ -64,3 +70,17 @@ def offer_frames(sink: TeleopSink, t_ns: int, frames: Frames) -> None:
         temperature_c=frames.thermal_c,
         depth_m=frames.depth_m,
     )
+
+
+def offer_episode_start(
+    recorder: Recorder, world: World, cameras: Mapping[str, CameraModel]
+) -> None:
+    """At t = 0 of an episode: each camera's calibration and pose (static `/tf` frames, repeated
+    in every later message) and the slave arm's meshes (`/robot`)."""
+    frames = {"rgb": topics.FRAME_RGBD, "thermal": topics.FRAME_THERMAL}
+    for view, frame in frames.items():
+        cam = cameras[view]
+        recorder.add_calibration(0, frame, cam.K, cam.width, cam.height)
+    poses = {frame: cameras[view].T_world_camera for view, frame in frames.items()}
+    recorder.add_transforms(0, poses, static=True)
+    recorder.add_robot_model(0, robot_parts(world.model))
