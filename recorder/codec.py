@@ -33,7 +33,10 @@ from recorder.messages import (
 )
 from recorder.scene import decode_scene
 
-RAW_ENCODING = "32FC1"
+RAW_ENCODING = "32FC1"  # RecorderConfig(raw_format="float32"): lossless
+DEPTH_ENCODING = "16UC1"  # depth in mm, the ROS / RealSense / Foxglove depth convention
+TEMPERATURE_ENCODING = "mono16"  # temperature in 1/64 K, as the TC001 reports it
+KELVIN_COUNTS = 64.0
 
 
 def _stamp(t_ns: int) -> Timestamp:
@@ -71,16 +74,32 @@ def encode_image(t_ns: int, frame_id: str, rgb: np.ndarray, fmt: str, jpeg_quali
     return msg.SerializeToString()
 
 
-def encode_raw(t_ns: int, frame_id: str, values: np.ndarray) -> bytes:
+def _to_uint16(topic: str, values: np.ndarray) -> tuple[str, np.ndarray]:
+    """The 16-bit form the real sensors deliver: depth in mm (RealSense; 0 = no reading),
+    temperature in 1/64 K (the TC001's raw counts; 0 .. 1023.98 K)."""
+    v = np.asarray(values, dtype=np.float64)
+    if topic == topics.DEPTH_METERS:
+        mm = np.where(np.isfinite(v) & (v > 0), np.round(v * 1000.0), 0.0)
+        return DEPTH_ENCODING, np.clip(mm, 0, 65535).astype("<u2")
+    counts = np.round((np.nan_to_num(v, nan=-273.15) + 273.15) * KELVIN_COUNTS)
+    return TEMPERATURE_ENCODING, np.clip(counts, 0, 65535).astype("<u2")
+
+
+def encode_raw(t_ns: int, topic: str, frame_id: str, values: np.ndarray, fmt: str) -> bytes:
+    """fmt "uint16" (the sensors' own 16-bit form) or "float32" (lossless 32FC1)."""
     h, w = values.shape
+    if fmt == "uint16":
+        encoding, a = _to_uint16(topic, values)
+    else:
+        encoding, a = RAW_ENCODING, np.ascontiguousarray(values, dtype="<f4")
     msg = RawImage(
         timestamp=_stamp(t_ns),
         frame_id=frame_id,
         width=w,
         height=h,
-        encoding=RAW_ENCODING,
-        step=w * 4,
-        data=np.ascontiguousarray(values, dtype="<f4").tobytes(),
+        encoding=encoding,
+        step=w * a.itemsize,
+        data=a.tobytes(),
     )
     return msg.SerializeToString()
 
@@ -209,11 +228,23 @@ def _image(t_ns: int, data: bytes) -> ImageSample:
 
 
 def _raw(t_ns: int, data: bytes) -> RawSample:
+    """Back to float32 [degC] / [m] whichever form the file holds."""
     msg = RawImage.FromString(data)
-    if msg.encoding != RAW_ENCODING:
-        raise EpisodeFileError(f"raw image encoding {msg.encoding!r}; expected {RAW_ENCODING!r}")
-    values = np.frombuffer(msg.data, dtype="<f4").reshape(msg.height, msg.step // 4)
-    return RawSample(t_ns=t_ns, frame_id=msg.frame_id, values=values[:, : msg.width].copy())
+    if msg.encoding == RAW_ENCODING:
+        values = np.frombuffer(msg.data, dtype="<f4").reshape(msg.height, msg.step // 4)
+        return RawSample(t_ns=t_ns, frame_id=msg.frame_id, values=values[:, : msg.width].copy())
+    if msg.encoding not in (DEPTH_ENCODING, TEMPERATURE_ENCODING):
+        raise EpisodeFileError(
+            f"raw image encoding {msg.encoding!r}; expected one of "
+            f"{[RAW_ENCODING, DEPTH_ENCODING, TEMPERATURE_ENCODING]}"
+        )
+    counts = np.frombuffer(msg.data, dtype="<u2").reshape(msg.height, msg.step // 2)
+    counts = counts[:, : msg.width].astype(np.float32)
+    if msg.encoding == DEPTH_ENCODING:
+        values = counts / np.float32(1000.0)
+    else:
+        values = counts / np.float32(KELVIN_COUNTS) - np.float32(273.15)
+    return RawSample(t_ns=t_ns, frame_id=msg.frame_id, values=values)
 
 
 def _calibration(t_ns: int, data: bytes) -> CalibrationSample:

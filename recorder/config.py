@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 IMAGE_FORMATS = ("jpeg", "png")
+RAW_FORMATS = ("uint16", "float32")
 BACKLOG_POLICIES = ("stop", "block")
 
 
@@ -13,7 +14,9 @@ class RecorderConfig:
     """Encoding and crash-safety settings of the recorder.
 
     Pseudo-colour views: `image_format` JPEG (quality `jpeg_quality`) or lossless PNG.
-    Raw float images (`/thermal/temperature`, `/depth/meters`) are always lossless (zstd).
+    Raw images (`/thermal/temperature`, `/depth/meters`): `raw_format` "uint16" stores them as
+    the sensors deliver them (depth in mm, temperature in 1/64 K: half the bytes, resolution
+    1 mm / 0.016 K), "float32" keeps the simulator's floats bit-exact; both zstd-compressed.
     Messages wait up to `reorder_window_s` of log time so that the file is in log-time order
     (recorder/writer.py). A chunk holds less than `chunk_max_duration_s` of log time (or
     `chunk_max_bytes`) and is flushed to the OS as it closes, so a killed process loses at
@@ -26,6 +29,7 @@ class RecorderConfig:
     image_format: str = "jpeg"
     jpeg_quality: int = 90
     record_raw: bool = True
+    raw_format: str = "uint16"
     # chunks and crash safety
     chunk_max_duration_s: float = 0.5
     reorder_window_s: float = 0.25
@@ -41,6 +45,10 @@ class RecorderConfig:
             raise ValueError(
                 f"RecorderConfig.image_format {self.image_format!r}; accepted: "
                 f"{list(IMAGE_FORMATS)}"
+            )
+        if self.raw_format not in RAW_FORMATS:
+            raise ValueError(
+                f"RecorderConfig.raw_format {self.raw_format!r}; accepted: {list(RAW_FORMATS)}"
             )
         if not 1 <= self.jpeg_quality <= 100:
             raise ValueError(f"RecorderConfig.jpeg_quality {self.jpeg_quality!r}; accepted: 1..100")

@@ -181,7 +181,8 @@ class EpisodeWriter:
             data = codec.encode_image(t_ns, frame_id, rgb, cfg.image_format, cfg.jpeg_quality)
             self._hold(topic, t_ns, data)
         elif kind == "raw":
-            self._hold(topic, t_ns, codec.encode_raw(t_ns, item[3], item[4]))
+            data = codec.encode_raw(t_ns, topic, item[3], item[4], cfg.raw_format)
+            self._hold(topic, t_ns, data)
         elif kind == "calibration":
             self._hold(topic, t_ns, codec.encode_calibration(t_ns, *item[3:]))
         elif kind == "tf":

@@ -165,5 +165,5 @@ def test_protobuf_payloads_decode_from_the_schema_in_the_file(make_episode: Make
             if ch.topic == topics.CAMERA_RGB:
                 assert decoded.format == "jpeg" and decoded.frame_id == "rgbd_camera"
             if ch.topic == topics.DEPTH_METERS:
-                assert decoded.encoding == "32FC1" and decoded.step == 4 * decoded.width
+                assert decoded.encoding == "16UC1" and decoded.step == 2 * decoded.width
     assert topics.CALIBRATION_THERMAL in seen and topics.TF in seen

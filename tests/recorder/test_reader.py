@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from mcap.reader import make_reader
 
-from recorder import EpisodeReader, EpisodeSummary, Recorder, topics
+from recorder import EpisodeReader, EpisodeSummary, Recorder, RecorderConfig, topics
 from recorder import reader as reader_module
 from recorder.messages import ImageSample, JointSample, RawSample, TransformsSample
 from recorder.synthetic import example_meta
@@ -61,12 +63,12 @@ def test_seek_reads_one_chunk_not_the_file(
     assert len(reads) <= 2
 
 
-def test_raw_temperature_and_depth_are_stored_bit_exact(root: Path) -> None:
+def _raw_round_trip(root: Path, config: RecorderConfig) -> tuple:  # type: ignore[type-arg]
     rng = np.random.default_rng(3)
     temp = rng.normal(25.0, 8.0, size=(5, 7)).astype(np.float32)
     temp[0, 0], temp[0, 1] = 1e-30, -0.0
     depth = rng.uniform(0.1, 5.0, size=(5, 7)).astype(np.float32)
-    with Recorder.create(root) as rec:
+    with Recorder.create(root, config=config) as rec:
         rec.begin_episode(example_meta())
         rec.add_camera_frames(0, temperature_c=temp, depth_m=depth)
         ep = rec.save_episode()
@@ -74,9 +76,29 @@ def test_raw_temperature_and_depth_are_stored_bit_exact(root: Path) -> None:
         t = r.seek(topics.THERMAL_TEMPERATURE, r.time_origin_ns)
         d = r.seek(topics.DEPTH_METERS, r.time_origin_ns)
     assert isinstance(t, RawSample) and isinstance(d, RawSample)
-    assert t.values.dtype == np.float32 and t.values.tobytes() == temp.tobytes()
-    assert d.values.tobytes() == depth.tobytes()
     assert (t.frame_id, d.frame_id) == ("thermal_camera", "rgbd_camera")
+    assert t.values.dtype == d.values.dtype == np.float32
+    with open(ep.path, "rb") as f:  # what a viewer is told the pixels are
+        encodings = {
+            ch.topic: RawImage.FromString(m.data).encoding
+            for _, ch, m in make_reader(f).iter_messages(
+                topics=[topics.THERMAL_TEMPERATURE, topics.DEPTH_METERS]
+            )
+        }
+    return temp, depth, t.values, d.values, encodings
+
+
+def test_raw_temperature_and_depth_are_kept_as_the_sensors_deliver_them(root: Path) -> None:
+    temp, depth, t, d, enc = _raw_round_trip(root, RecorderConfig())
+    assert enc == {topics.THERMAL_TEMPERATURE: "mono16", topics.DEPTH_METERS: "16UC1"}
+    assert np.abs(t - temp).max() <= 0.5 / 64 + 1e-4  # 1/64 K counts, as the TC001 reports
+    assert np.abs(d - depth).max() <= 0.0005 + 1e-6  # mm, as the RealSense reports
+
+
+def test_raw_float32_is_stored_bit_exact(root: Path) -> None:
+    temp, depth, t, d, enc = _raw_round_trip(root, RecorderConfig(raw_format="float32"))
+    assert set(enc.values()) == {"32FC1"}
+    assert t.tobytes() == temp.tobytes() and d.tobytes() == depth.tobytes()
 
 
 def test_transforms_round_trip_as_4x4_poses(make_episode: MakeEpisode) -> None:
