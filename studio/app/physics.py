@@ -71,6 +71,12 @@ class PhysicsThread(threading.Thread):
                 self.state.master_target_version += 1
             if req.T_base_target is not None:
                 s.set_target(req.T_base_target, None)
+            if req.jog_world_m is not None:
+                T_world_base = self.T_world_master_base()
+                T_world = T_world_base @ s.master.T_base_target
+                T_world[:3, 3] += req.jog_world_m
+                s.set_target(np.linalg.solve(T_world_base, T_world), None)
+                self.state.master_target_version += 1  # the gizmo follows the keys
         except TeleopError as exc:
             self.state.notify("Target refused", str(exc))
             self.state.master_target_version += 1  # puts the gizmo back on the held target

@@ -34,6 +34,7 @@ class Requests:
     world: WorldConfig | None = None
     T_base_target: np.ndarray | None = None  # master TCP target, master base frame (4, 4) [m]
     joints_rad: np.ndarray | None = None  # (7,) master joints set directly
+    jog_world_m: np.ndarray | None = None  # (3,) keyboard jog of the master target, world [m]
     gripper_closed: bool | None = None
     record: str | None = None  # "start", "stop" or "discard"
     operator: str = "browser"
@@ -81,6 +82,13 @@ class StudioState:
     def request_target(self, T_base_target: np.ndarray) -> None:
         with self.lock:
             self.requests.T_base_target = np.array(T_base_target, dtype=float)
+
+    def request_jog(self, delta_world_m: np.ndarray) -> None:
+        """Move the master's target by `delta_world_m` (world axes); key repeats add up."""
+        with self.lock:
+            prev = self.requests.jog_world_m
+            d = np.array(delta_world_m, dtype=float)
+            self.requests.jog_world_m = d if prev is None else prev + d
 
     def request_joints(self, q_rad: np.ndarray) -> None:
         with self.lock:

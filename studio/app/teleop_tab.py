@@ -1,5 +1,6 @@
-"""The Teleop tab: scenario pickers, the master's EE gizmo and joint sliders, the gripper,
-Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with legends.
+"""The Teleop tab: scenario pickers, the master's EE gizmo, keyboard jog (I/K, J/L, U/O in world
+axes) and joint sliders, the gripper, Record / Stop / Discard (keys R and G), and the live
+RGB / thermal / depth panes with legends.
 
 The panes are frames fed by `pane_stream.PaneStream`, outside viser's message queue (that
 module says why); the legends are viser HTML elements, refreshed every `LEGEND_EVERY_S`.
@@ -10,6 +11,7 @@ Callbacks only change requested state (`StudioState.request_*`); the physics thr
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -29,6 +31,17 @@ from studio.sim.scene import LIGHTINGS, MASTER_BASE_M, SEED_MAX, World, WorldCon
 from studio.sim.sensors import DEPTH_CLIP_M, CameraModel
 
 DRAWN = "(drawn by seed)"
+# keyboard jog of the master's target in world axes (x forward over the table, y left, z up):
+# key -> (axis, sign, label); I/K, J/L, U/O as a jog pad, clear of viser's own camera keys
+JOG_KEYS: dict[str, tuple[int, float, str]] = {
+    "I": (0, +1.0, "Jog forward (+x)"),
+    "K": (0, -1.0, "Jog back (-x)"),
+    "J": (1, +1.0, "Jog left (+y)"),
+    "L": (1, -1.0, "Jog right (-y)"),
+    "U": (2, +1.0, "Jog up (+z)"),
+    "O": (2, -1.0, "Jog down (-z)"),
+}
+JOG_STEP_MM = (1, 50)  # accepted jog steps [mm]
 LEGEND_EVERY_S = 0.5
 PANES = (("rgb", "RGB"), ("thermal", "Thermal (Iron)"), ("depth", "Depth (Turbo, 0-5 m)"))
 T_WORLD_MASTER_BASE = np.eye(4)
@@ -71,6 +84,19 @@ class TeleopTab:
             self.record = gui.add_button("Record (R)", color="red", icon=viser.Icon.PLAYER_RECORD)
             self.stop = gui.add_button("Stop and save", icon=viser.Icon.PLAYER_STOP)
             self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH)
+            jog = gui.add_number(
+                "Jog step [mm]",
+                initial_value=10,
+                step=1,
+                hint="keys I/K forward/back, J/L left/right, U/O up/down (world axes)",
+            )
+            self.jog_step = CheckedNumber(
+                jog,
+                what="Jog step [mm]",
+                lo=JOG_STEP_MM[0],
+                hi=JOG_STEP_MM[1],
+                notify=self._notify_client,
+            )
         with gui.add_folder("Master joints", expand_by_default=False):
             self.joints = [
                 gui.add_slider(f"J{i + 1} [rad]", min=-2.9, max=2.9, step=0.01, initial_value=0.0)
@@ -93,6 +119,10 @@ class TeleopTab:
         )
         self._record_key = gui.add_command("Record / stop", hotkey="R")
         self._gripper_key = gui.add_command("Toggle the gripper", hotkey="G")
+        self._jog_keys = {
+            key: gui.add_command(label, hotkey=key)  # type: ignore[arg-type]
+            for key, (_, _, label) in JOG_KEYS.items()
+        }
         self._legend_t = 0.0
         self._master_q = np.zeros(7)
         self._master_qadr: np.ndarray | None = None
@@ -138,6 +168,18 @@ class TeleopTab:
 
         self.gripper.on_click(toggle_gripper)
         self._gripper_key.on_trigger(toggle_gripper)
+
+        def jog(axis: int, sign: float) -> Callable[[Any], None]:
+            def on_key(e: Any) -> None:
+                if allowed(e):
+                    delta = np.zeros(3)
+                    delta[axis] = sign * self.jog_step.value * 1e-3
+                    self.state.request_jog(delta)
+
+            return on_key
+
+        for key, (axis, sign, _label) in JOG_KEYS.items():
+            self._jog_keys[key].on_trigger(jog(axis, sign))
 
         def start(e: Any) -> None:
             if not allowed(e):

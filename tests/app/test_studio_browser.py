@@ -175,6 +175,41 @@ def test_a_recording_made_with_the_gizmo_lands_in_the_catalog_at_exact_rates(
     screenshot(page, "teleop_recorded")
 
 
+def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, data: Path) -> None:
+    """Keys only (U up, J left, 10 mm a press), checked on the recorded slave joints through
+    pinocchio's forward kinematics of the URDF, which shares nothing with the page."""
+    import pinocchio as pin
+
+    from policy.safety.panda import panda_urdf_path
+
+    tab(page, "Teleop")
+    page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
+    wait_text(page, "REC")
+    time.sleep(0.5)
+    for key in ("U", "U", "J", "J"):
+        page.keyboard.press(key)  # type: ignore[attr-defined]
+        time.sleep(0.3)
+    time.sleep(2.5)  # the slave settles on the master's new target
+    page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
+    wait_text(page, "Episode saved")
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
+    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+        states = list(ep.iter_topic("/slave/joint_states"))
+    model = pin.buildModelFromUrdf(str(panda_urdf_path()))
+    flange, fk = model.getFrameId("panda_link8"), model.createData()
+
+    def position(q: np.ndarray) -> np.ndarray:
+        full = np.zeros(model.nq)
+        full[:7] = q
+        pin.framesForwardKinematics(model, fk, full)
+        return fk.oMf[flange].translation.copy()
+
+    moved = position(states[-1].position) - position(states[0].position)
+    np.testing.assert_allclose(moved, [0.0, 0.02, 0.02], atol=0.005)
+
+
 def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
     page: object, data: Path
 ) -> None:
