@@ -15,10 +15,12 @@ from policy.safety.workcells import workcell
 from studio.app.overlays import ConstraintSurfaces, add_frustums
 from studio.app.scene_view import SceneView
 from studio.app.streaming import LiveFrame
-from studio.sim.scene import World
+from studio.sim.scene import MASTER_BASE_M, World
 from studio.sim.sensors import CameraModel
 
 ROOT = "/world"
+SLAVE_LABEL_M = (0.0, 0.0, 1.05)  # above each arm's base [m]
+MASTER_LABEL_M = (MASTER_BASE_M[0], MASTER_BASE_M[1], 1.05)
 POSE_HZ = 7.5
 
 
@@ -37,6 +39,17 @@ class LiveScene:
         self.view: SceneView | None = None
         self.constraints: ConstraintSurfaces | None = None
         self._visible = True
+        # which arm is which: the operator drives the master; the cameras and the task see the slave
+        self.labels = [
+            server.scene.add_label(
+                f"{ROOT}/label_master", "MASTER: you drive this arm", position=MASTER_LABEL_M
+            ),
+            server.scene.add_label(
+                f"{ROOT}/label_slave",
+                "SLAVE: follows the master, does the task",
+                position=SLAVE_LABEL_M,
+            ),
+        ]
 
     @property
     def visible(self) -> bool:
@@ -47,6 +60,8 @@ class LiveScene:
         self._visible = value
         if self.view is not None:
             self.view.visible = value
+        for label in self.labels:
+            label.visible = value
 
     def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
         if self.view is not None:

@@ -198,6 +198,7 @@ class PhysicsThread(threading.Thread):
             prompt=w.scenario.prompt,
             lighting=w.config.lighting,
             gripper_closed=self.session.master.gripper_closed,
+            task_done=w.success(),
             generation=self.generation,
             held=held,
         )

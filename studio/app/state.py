@@ -56,6 +56,7 @@ class Status:
     prompt: str = ""
     lighting: str = "normal"
     gripper_closed: bool = False
+    task_done: bool = False  # the scenario's own success predicate holds now
     generation: int = 0
     held: bool = False  # the bench holds its clock while the 3D view shows something else
 

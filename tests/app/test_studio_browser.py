@@ -126,6 +126,7 @@ def test_page_shows_the_bench_live_panes_and_status(page: object) -> None:
     wait_text(page, "Control: client")
     status = page.get_by_text("RTF").first.inner_text()  # type: ignore[attr-defined]
     assert "master" in status and "slave" in status and "panes" in status, status
+    assert "task: not yet" in status, status  # the scenario's success predicate, live
     # the panes are frames of another site (own renderer process) fed by the pane stream
     deadline = time.monotonic() + 60
     while len(frames := pane_frames(page)) < 3 and time.monotonic() < deadline:
