@@ -117,6 +117,8 @@ class TeleopTab:
         self.gizmo = server.scene.add_transform_controls(
             "/master_target", scale=0.25, line_width=3.0, depth_test=False
         )
+        # the target's orientation when the gizmo was last put back in world axes
+        self._R_world_target_ref = np.eye(3)
         self._record_key = gui.add_command("Record / stop", hotkey="R")
         self._gripper_key = gui.add_command("Toggle the gripper", hotkey="G")
         self._jog_keys = {
@@ -159,7 +161,9 @@ class TeleopTab:
                 with self.state.lock:
                     self.state.master_target_version += 1  # back on the held target
                 return
+            # the gizmo is drawn in world axes: its rotation is a turn of the held orientation
             T_world = _T(self.gizmo.wxyz, self.gizmo.position)
+            T_world[:3, :3] = T_world[:3, :3] @ self._R_world_target_ref
             self.state.request_target(np.linalg.inv(T_WORLD_MASTER_BASE) @ T_world)
 
         def toggle_gripper(e: Any) -> None:
@@ -260,7 +264,8 @@ class TeleopTab:
         if live.T_world_target is not None:
             T = live.T_world_target
             self.gizmo.position = T[:3, 3]
-            self.gizmo.wxyz = vtf.SO3.from_matrix(T[:3, :3]).wxyz
+            self.gizmo.wxyz = (1.0, 0.0, 0.0, 0.0)  # world axes, whatever the tool's turn
+            self._R_world_target_ref = T[:3, :3].copy()
         now = time.monotonic()
         if now - self._legend_t >= LEGEND_EVERY_S:
             self._legend_t = now
