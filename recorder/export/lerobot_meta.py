@@ -120,22 +120,32 @@ def array_stats(x: np.ndarray) -> dict[str, list[Any]]:
 
 
 def image_stats(frames: list[np.ndarray]) -> dict[str, list[Any]]:
-    """Per-channel stats of (H, W, 3) uint8 frames scaled to [0, 1], shaped (3, 1, 1)."""
-    x = np.stack(frames).astype(np.float64) / 255.0  # (N, H, W, 3)
+    """Per-channel stats of (H, W, 3) uint8 frames scaled to [0, 1], shaped (3, 1, 1).
+
+    Everything comes from each channel's 256-bin histogram (exact for uint8, and a pass over
+    the pixels instead of a float copy and a sort); quantiles are the lowest value whose
+    cumulative share reaches q."""
+    x = np.stack(frames).reshape(-1, 3)
+    levels = np.arange(256, dtype=np.float64) / 255.0
+    hist = np.stack([np.bincount(x[:, c], minlength=256) for c in range(3)]).astype(np.float64)
+    n = hist.sum(1)
+    mean = hist @ levels / n
+    var = hist @ levels**2 / n - mean**2
+    cdf = np.cumsum(hist, 1) / n[:, None]
+    present = hist > 0
 
     def shaped(v: np.ndarray) -> list[Any]:
-        return v.reshape(3, 1, 1).tolist()  # type: ignore[no-any-return]
+        return np.asarray(v, np.float64).reshape(3, 1, 1).tolist()  # type: ignore[no-any-return]
 
     out = {
-        "min": shaped(x.min((0, 1, 2))),
-        "max": shaped(x.max((0, 1, 2))),
-        "mean": shaped(x.mean((0, 1, 2))),
-        "std": shaped(x.std((0, 1, 2))),
+        "min": shaped(levels[present.argmax(1)]),
+        "max": shaped(levels[255 - present[:, ::-1].argmax(1)]),
+        "mean": shaped(mean),
+        "std": shaped(np.sqrt(np.maximum(var, 0.0))),
         "count": [len(frames)],
     }
-    pixels = x.reshape(-1, 3)
     for q in QUANTILES:
-        out[f"q{q:02d}"] = shaped(np.quantile(pixels, q / 100, axis=0))
+        out[f"q{q:02d}"] = shaped(levels[(cdf >= q / 100 - 1e-12).argmax(1)])
     return out
 
 
