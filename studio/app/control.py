@@ -129,3 +129,21 @@ def from_client(fn: Callable[[Any], object]) -> Callable[[Any], None]:
             fn(event)
 
     return cb
+
+
+class Shared:
+    """A GUI input every client sees (viser's GUI is one for all) that only the holder may
+    change: a watcher's change is put back for everyone, and the watcher told why, so picking an
+    episode or a 3D view in a second browser never switches the operator's view."""
+
+    def __init__(self, handle: Any, control: Control, on_change: Callable[[Any], None]) -> None:
+        self.handle, self.accepted = handle, handle.value
+
+        @handle.on_update
+        def _(e: Any) -> None:
+            # set by the server (already accepted), or by the holder
+            if getattr(e, "client_id", None) is None or control.allowed(e):
+                self.accepted = handle.value
+                on_change(e)
+            elif handle.value != self.accepted:
+                set_value(handle, self.accepted)  # back, for every client

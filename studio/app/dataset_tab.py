@@ -22,7 +22,7 @@ from recorder.export import FORMATS
 from recorder.export.formats import exporter
 from recorder.export.frames import ExportConfig
 from recorder.maintenance import FOREIGN
-from studio.app.control import Control, from_client, set_value
+from studio.app.control import Control, Shared, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.fields import plain
 from studio.app.jobs import Worker
@@ -126,8 +126,11 @@ class DatasetTab:
         ok = self.control.allowed
         self.folder.on_update(lambda e: self.request_refresh())
         self.refresh_btn.on_click(lambda e: self.request_refresh())
-        self.pick.on_update(from_client(lambda e: self._load()))
-        self.time.on_update(from_client(lambda e: self._seek(self.time.value)))
+        # only the holder drives the shared review; server-side sets (refresh, playback) pass
+        self._pick = Shared(self.pick, self.control, from_client(lambda e: self._load()))
+        self._time = Shared(
+            self.time, self.control, from_client(lambda e: self._seek(self.time.value))
+        )
 
         def edit(title: str, fn: Callable[[str], object]) -> Callable[[Any], None]:
             def cb(e: Any) -> None:

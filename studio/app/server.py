@@ -20,7 +20,7 @@ import viser
 
 from recorder import Recorder, RecorderConfig
 from studio.app import dataset_tab, replay_tab
-from studio.app.control import Control, notify, set_value
+from studio.app.control import Control, Shared, notify, set_value
 from studio.app.dataset_tab import DatasetTab
 from studio.app.live_scene import LiveScene
 from studio.app.pane_stream import PaneStream
@@ -127,9 +127,8 @@ class StudioServer:
             if e.client_id is not None:
                 self.control.take(e.client_id)
 
-        @self.view.on_update
-        def _(e: Any) -> None:
-            self._apply_view(self.view.value)
+        # the 3D view is everyone's: only the holder switches it (a watcher's pick is put back)
+        self._view = Shared(self.view, self.control, lambda e: self._apply_view(self.view.value))
 
     def _set_view(self, mode: str) -> None:
         set_value(self.view, mode)  # server-side: fires _apply_view

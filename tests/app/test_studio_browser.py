@@ -283,6 +283,36 @@ def test_no_number_typed_as_a_seed_stops_the_studio_for_anyone(
         other.close()
 
 
+def test_a_watcher_cannot_switch_the_operators_view_or_review(
+    page: object, browser: object, studio: Studio
+) -> None:
+    """A second browser picking the 3D view or an episode once froze the operator's bench and
+    switched their view: the GUI is shared, so only the client in control may change it."""
+    tab(page, "Teleop")
+    pick(page, "3D view", "live")  # the operator's own choice (earlier tests left a replay)
+    time.sleep(1.0)
+    other = browser.new_page()  # type: ignore[attr-defined]
+    try:
+        other.set_default_timeout(T_UI)
+        other.goto(studio.url)
+        other.get_by_text("sim t").first.wait_for()
+        pick(other, "3D view", "episode")
+        wait_text(other, "You are watching")
+        tab(other, "Dataset")
+        episodes = other.get_by_label("Episode").first  # type: ignore[attr-defined]
+        before = episodes.input_value()
+        episodes.click()
+        other.get_by_role("option").nth(1).click()  # type: ignore[attr-defined]
+        time.sleep(1.5)
+        assert episodes.input_value() == before  # put back
+    finally:
+        other.close()
+    view = page.get_by_label("3D view").first  # type: ignore[attr-defined]
+    assert view.input_value() == "live"
+    status = page.get_by_text("RTF").first.inner_text()  # type: ignore[attr-defined]
+    assert "bench held" not in status, status
+
+
 def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     page: object, browser: object, studio: Studio, data: Path
 ) -> None:
