@@ -3,8 +3,9 @@ views, at any time of the file (the Dataset tab's scrubber). Runs on the review 
 
 The world is rebuilt from the episode's `episode` record (scenario, seed, layout, prompt,
 lighting), so the objects stand where the scenario placed them at start; the slave follows the
-recorded `/slave/joint_states` (fingers from the recorded width). Objects moved by the robot
-are not in the file (no object poses are recorded), so they stay at their start poses.
+recorded `/slave/joint_states` (fingers from the recorded width), and the moving objects
+(bottles, the buried target) their `object/<name>` frames on `/tf` (files from before those
+frames keep the objects at their start poses).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 import viser
 
 from recorder import EpisodeReader, topics
-from recorder.messages import ImageSample, JointSample
+from recorder.messages import ImageSample, JointSample, TransformsSample
 from studio.app.scene_view import SHOWN_GROUPS, SceneView
 from studio.sim import groups
 from studio.sim.scene import World, WorldConfig
@@ -48,6 +49,10 @@ class EpisodeView:
             if self.world.has_fingers
             else None
         )
+        # object frame on /tf -> its free joint's qpos address (position, then quaternion wxyz)
+        self._free = {
+            frame: int(m.jnt_qposadr[m.body_jntadr[b]]) for frame, b in self.world.moving_objects
+        }
         shown = [g for g in SHOWN_GROUPS if g != groups.MASTER_VISUAL]
         self.view = SceneView(server, m, root=ROOT, groups_shown=shown, visible=visible)
         self.duration_s = self.reader.duration_s
@@ -61,6 +66,14 @@ class EpisodeView:
             d.qpos[self._qadr] = js.position
             if self._fadr is not None:
                 d.qpos[self._fadr] = js.gripper / 2
+        if self._free and topics.TF in self.reader.topics:
+            tf = self.reader.seek(topics.TF, t_ns)
+            if isinstance(tf, TransformsSample):
+                for frame, (_, T) in tf.transforms.items():
+                    adr = self._free.get(frame)
+                    if adr is not None:
+                        d.qpos[adr : adr + 3] = T[:3, 3]
+                        mujoco.mju_mat2Quat(d.qpos[adr + 3 : adr + 7], T[:3, :3].reshape(9))
         mujoco.mj_forward(self.world.model, d)
         self.view.update(d)
         images = {}

@@ -101,7 +101,7 @@ class SensorThread(threading.Thread):
             frames = rig.render(snap, k)
             k += 1
             if self.recording.sink is not None:
-                tf = tf_frames(world.model, snap, world.slave.tcp_site)
+                tf = tf_frames(world.model, snap, world.slave.tcp_site, world.moving_objects)
                 self.recording.add_frames(t_session_ns, tf, frames)
             n_fps += 1
             if time.perf_counter() - t_fps >= 1.0:

@@ -154,7 +154,8 @@ class Rollout:
         if self.recorder is not None:
             offer_frames(self.recorder, self.t_ns, frames)
             w = self.world
-            self.recorder.add_transforms(self.t_ns, tf_frames(w.model, w.data, w.slave.tcp_site))
+            tf = tf_frames(w.model, w.data, w.slave.tcp_site, w.moving_objects)
+            self.recorder.add_transforms(self.t_ns, tf)
         return frames
 
     def step(self) -> RolloutStep:

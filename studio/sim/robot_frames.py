@@ -3,13 +3,15 @@
 Frames are the slave's bodies under their URDF names (`panda_link0` ... `panda_link8`,
 `panda_hand`, `panda_hand_tcp`, the fingers, the tool), each posed in its parent body
 (`panda_link0` in `world`, which is the slave base), so the file carries the arm's kinematic
-tree as ROS tf would. Meshes are the slave's visual geoms (what its cameras see), boxes and
-cylinders triangulated, in their body's frame.
+tree as ROS tf would. The scenario's moving objects are `object/<name>` frames in `world`, so a
+review shows a bottle where it was, not where it started. Meshes are the slave's visual geoms
+(what its cameras see), boxes and cylinders triangulated, in their body's frame.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterable
 from functools import cache
 
 import mujoco
@@ -122,11 +124,39 @@ def _robot_parts(model: mujoco.MjModel, prefix: str) -> tuple[MeshPart, ...]:
     return tuple(parts)
 
 
+OBJECT_PREFIX = "object/"
+
+
+def object_bodies(
+    model: mujoco.MjModel, names: Iterable[tuple[str, str]]
+) -> tuple[tuple[str, int], ...]:
+    """(frame id `object/<name>`, body id) of the objects (name, body) that can move: a free
+    joint (bottles, the buried target); fixed ones (boxes, the mirror) stand where the
+    scenario put them, which the episode record already says."""
+    out = []
+    for name, body in names:
+        b = model.body(body).id
+        j0, nj = model.body_jntadr[b], model.body_jntnum[b]
+        if any(model.jnt_type[j0 + k] == mujoco.mjtJoint.mjJNT_FREE for k in range(nj)):
+            out.append((f"{OBJECT_PREFIX}{name}", int(b)))
+    return tuple(out)
+
+
 def tf_frames(
-    model: mujoco.MjModel, data: mujoco.MjData, tcp_site: str
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    tcp_site: str,
+    objects: tuple[tuple[str, int], ...] = (),
 ) -> dict[str, np.ndarray | tuple[str, np.ndarray]]:
     """What a recording's `/tf` carries at camera rate: the end effector (`tcp_site`) in the
-    world and the arm's links, all at `data.qpos`."""
+    world, the arm's links, and the moving objects (`object_bodies`), all at `data.qpos`."""
     links = link_frames(model, data)
-    site = _kinematics(model, data).site(tcp_site)
-    return {topics.FRAME_SLAVE_EE: _pose(site.xpos, site.xmat), **links}
+    k = _kinematics(model, data)
+    site = k.site(tcp_site)
+    out: dict[str, np.ndarray | tuple[str, np.ndarray]] = {
+        topics.FRAME_SLAVE_EE: _pose(site.xpos, site.xmat),
+        **links,
+    }
+    for frame, b in objects:
+        out[frame] = _pose(k.xpos[b], k.xmat[b])
+    return out

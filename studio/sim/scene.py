@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -20,6 +21,7 @@ from studio.errors import StudioError
 from studio.sim import groups
 from studio.sim.impedance import JointImpedance
 from studio.sim.robot import ArmNames, add_panda
+from studio.sim.robot_frames import object_bodies
 from studio.sim.scenarios import make_scenario
 from studio.sim.scenarios.base import Scenario
 from studio.sim.thermal import GAINS
@@ -304,6 +306,12 @@ class World:
     def snapshot(self) -> mujoco.MjData:
         """A copy of the state for renderers on other threads."""
         return copy.copy(self.data)
+
+    @cached_property
+    def moving_objects(self) -> tuple[tuple[str, int], ...]:
+        """(`/tf` frame id, body id) of the scenario's objects that can move (free joints)."""
+        named = [(o.name, o.center_body) for o in self.scenario.objects() if o.center_body]
+        return object_bodies(self.model, named)
 
     def success(self) -> bool:
         return self.scenario.success(self.model, self.data)

@@ -108,7 +108,8 @@ class TeleopSession:
         sensors = self.sensors
         if self.sink is not None:
             world = self.world
-            self.sink.add_transforms(t_ns, tf_frames(world.model, world.data, world.slave.tcp_site))
+            tf = tf_frames(world.model, world.data, world.slave.tcp_site, world.moving_objects)
+            self.sink.add_transforms(t_ns, tf)
         if isinstance(sensors, RenderThread):
             self._deliver(sensors.submit(self.world.data, self._frame_index, t_ns))
         else:

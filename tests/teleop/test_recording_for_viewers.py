@@ -106,3 +106,49 @@ def test_the_arm_is_on_tf_as_a_tree_that_matches_the_urdf_and_its_meshes_follow_
             assert len(m.data) == 84 + 50 * int(count)  # a well-formed binary STL
             triangles += int(count)
     assert triangles > 5000
+
+
+def test_the_review_shows_an_object_where_the_recording_had_it(tmp_path: Path) -> None:
+    """A bottle moved mid-recording (knocked aside) stands there in the Dataset tab's 3D review
+    at that time, and at its start pose before; the review reads it from the file's /tf."""
+    import mujoco
+    import viser
+
+    from studio.app.episode_view import EpisodeView
+
+    world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
+    rig = SensorRig(world)
+    m, d = world.model, world.data
+    body = m.body("cold_bottle").id
+    adr = int(m.jnt_qposadr[m.body_jntadr[body]])
+    start = d.xpos[body].copy()
+    try:
+        with Recorder.create(tmp_path) as rec:
+            rec.begin_episode(episode_meta(world, operator="test"))
+            offer_episode_start(rec, world, rig.cameras())
+            session = TeleopSession(world, sink=rec, sensors=rig)
+            for step in range(800):
+                if step == 300:  # knocked 12 cm sideways, upright, at rest on the table
+                    d.qpos[adr + 1] += 0.12
+                    d.qvel[m.body_dofadr[body] : m.body_dofadr[body] + 6] = 0.0
+                    mujoco.mj_forward(m, d)
+                session.step()
+            session.finish()
+            moved = d.xpos[body].copy()
+            path = rec.save_episode().path
+    finally:
+        rig.close()
+    assert abs(moved[1] - start[1] - 0.12) < 0.01  # it stayed where it was put
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        review = EpisodeView(server, path, visible=False)
+        try:
+            review.at(0.1)
+            np.testing.assert_allclose(review.world.data.xpos[body], start, atol=2e-3)
+            review.at(review.duration_s)
+            np.testing.assert_allclose(review.world.data.xpos[body], moved, atol=2e-3)
+        finally:
+            review.close()
+    finally:
+        server.stop()
