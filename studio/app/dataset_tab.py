@@ -34,6 +34,8 @@ from studio.errors import StudioError
 log = logging.getLogger(__name__)
 NONE = "(none)"
 PLAY_HZ = 10.0
+SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4.0}
+FRAME_S = 1.0 / 30.0  # one camera frame
 REVIEW_VIEWS = ("rgb", "thermal", "depth")
 PANE_KEYS = tuple(f"review_{v}" for v in REVIEW_VIEWS)  # on the pane stream
 
@@ -86,12 +88,15 @@ class DatasetTab:
         self.pick = gui.add_dropdown("Episode", (NONE,))
         self.details = gui.add_markdown("")
         with gui.add_folder("Review"):
-            self.time = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.05, initial_value=0.0)
+            self.time = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.01, initial_value=0.0)
             self.play = gui.add_checkbox("Play", initial_value=False)
+            self.speed = gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="1x")
+            self.frame_back = gui.add_button("Frame back", icon=viser.Icon.PLAYER_TRACK_PREV)
+            self.frame_next = gui.add_button("Frame forward", icon=viser.Icon.PLAYER_TRACK_NEXT)
             self.panes = {v: gui.add_html(panes.pane_html(f"review_{v}", v)) for v in REVIEW_VIEWS}
         with gui.add_folder("Label"):
-            self.success = gui.add_button("Success", color="green", icon=viser.Icon.CHECK)
-            self.failure = gui.add_button("Failure", color="red", icon=viser.Icon.X)
+            self.success = gui.add_button("Success (S)", color="green", icon=viser.Icon.CHECK)
+            self.failure = gui.add_button("Failure (F)", color="red", icon=viser.Icon.X)
             self.note = gui.add_text("Note", initial_value="")
             self.save_note = gui.add_button("Save note")
             self.prompt = gui.add_text("Episode prompt", initial_value="")
@@ -112,6 +117,13 @@ class DatasetTab:
             self.export_cancel = gui.add_button("Cancel export", disabled=True)
             self.export_bar = gui.add_progress_bar(0.0)
             self.export_md = gui.add_markdown("")
+        # review keys: they act on the episode picked in this tab
+        self._keys = {
+            "S": gui.add_command("Label the picked episode a success", hotkey="S"),
+            "F": gui.add_command("Label the picked episode a failure", hotkey="F"),
+            "N": gui.add_command("Review the next episode", hotkey="N"),
+            "P": gui.add_command("Review the previous episode", hotkey="P"),
+        }
         self._wire()
         self.request_refresh()
         self._player = threading.Thread(target=self._play_loop, name="dataset-play", daemon=True)
@@ -142,8 +154,38 @@ class DatasetTab:
 
             return cb
 
-        self.success.on_click(edit("Label", lambda r: self.dataset.label(r, success=True)))
-        self.failure.on_click(edit("Label", lambda r: self.dataset.label(r, success=False)))
+        label_success = edit("Label", lambda r: self.dataset.label(r, success=True))
+        label_failure = edit("Label", lambda r: self.dataset.label(r, success=False))
+        self.success.on_click(label_success)
+        self.failure.on_click(label_failure)
+
+        def step_episode(delta: int) -> Callable[[Any], None]:
+            def cb(e: Any) -> None:
+                ids = [r.episode_id for r in self._rows]
+                if not ok(e) or not ids:
+                    return
+                i = ids.index(self.pick.value) if self.pick.value in ids else -delta
+                set_value(self.pick, ids[(i + delta) % len(ids)])
+                self._load()
+
+            return cb
+
+        self._keys["S"].on_trigger(label_success)
+        self._keys["F"].on_trigger(label_failure)
+        self._keys["N"].on_trigger(step_episode(+1))
+        self._keys["P"].on_trigger(step_episode(-1))
+
+        def frame(delta_s: float) -> Callable[[Any], None]:
+            def cb(e: Any) -> None:
+                if ok(e) and self._review is not None:
+                    t = min(max(float(self.time.value) + delta_s, 0.0), self._review.duration_s)
+                    set_value(self.time, round(t, 3))
+                    self._seek(t)
+
+            return cb
+
+        self.frame_back.on_click(frame(-FRAME_S))
+        self.frame_next.on_click(frame(+FRAME_S))
         self.save_note.on_click(edit("Note", self._write_note))
         self.apply_trim.on_click(edit("Trim", self._write_trim))
         self.save_prompt.on_click(edit("Prompt", self._write_prompt))
@@ -219,6 +261,12 @@ class DatasetTab:
 
     def _details(self) -> None:
         row = next((r for r in self._rows if r.episode_id == self.pick.value), None)
+        label = row.label if row is not None else ""
+        # the buttons show the episode's label: the one set is marked, the other greyed
+        self.success.label = "Success (S) ✓" if label == "success" else "Success (S)"
+        self.failure.label = "Failure (F) ✓" if label == "failure" else "Failure (F)"
+        self.success.color = "gray" if label == "failure" else "green"
+        self.failure.color = "gray" if label == "success" else "red"
         if row is None:
             self.details.content = ""
             return
@@ -269,7 +317,7 @@ class DatasetTab:
     def _play_loop(self) -> None:
         while not self.state.stop.wait(1.0 / PLAY_HZ):
             if self.play.value and self._review is not None:
-                t = float(self.time.value) + 1.0 / PLAY_HZ
+                t = float(self.time.value) + SPEEDS.get(self.speed.value, 1.0) / PLAY_HZ
                 if t > self._review.duration_s:
                     t = 0.0
                 set_value(self.time, round(t, 2))  # server-side: no event, so seek here

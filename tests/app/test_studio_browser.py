@@ -329,7 +329,7 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     time.sleep(1.0)
     text_input(page, "Note").fill("gizmo episode, reviewed")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save note").click()  # type: ignore[attr-defined]
-    page.get_by_role("button", name="Success", exact=True).click()  # type: ignore[attr-defined]
+    page.get_by_role("button", name="Success (S)", exact=True).click()  # type: ignore[attr-defined]
     wait_text(page, "label **success**".replace("**", ""))
     text_input(page, "Episode prompt").fill("pick up the cold bottle")  # type: ignore[attr-defined]
     page.get_by_role("button", name="Save prompt").click()  # type: ignore[attr-defined]
