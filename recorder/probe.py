@@ -98,7 +98,8 @@ def probe(path: Path) -> EpisodeInfo:
         except (ValueError, TypeError) as exc:
             problem = problem or f"bad `episode` metadata record: {exc}"
     else:  # not ours, and not broken either: say what of it the studio could use
-        problem, foreign = None, foreign_summary(schemas, messages, stats)
+        span_s = (stats.message_end_time - stats.message_start_time) / 1e9
+        problem, foreign = None, foreign_summary(schemas, messages, span_s)
     return EpisodeInfo(
         path=path,
         episode_id=eid,
@@ -114,9 +115,8 @@ def probe(path: Path) -> EpisodeInfo:
     )
 
 
-def foreign_summary(schemas: dict[str, str], messages: dict[str, int], stats: object) -> str:
+def foreign_summary(schemas: dict[str, str], messages: dict[str, int], span_s: float) -> str:
     """One line on an MCAP that this recorder did not write: what the studio reads of it."""
-    span_s = (getattr(stats, "message_end_time", 0) - getattr(stats, "message_start_time", 0)) / 1e9
     known = sorted(t for t, name in schemas.items() if name in topics.KNOWN_SCHEMAS)
     unknown = sorted(f"{t} ({schemas[t] or 'no schema'})" for t in schemas if t not in known)
     contract = [t for t in known if topics.TOPIC_SCHEMAS.get(t, ("",))[0] == schemas[t]]

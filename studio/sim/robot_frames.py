@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterable
-from functools import cache
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -25,7 +25,7 @@ from studio.sim import groups
 SLAVE_PREFIX = "slave/"
 
 
-@cache
+@lru_cache(maxsize=8)  # bounded: every World has its own model, and sweeps build many
 def _bodies(model: mujoco.MjModel, prefix: str) -> tuple[tuple[int, str, str], ...]:
     """(body id, frame name, parent frame name) of the arm's bodies, parents first."""
     out = []
@@ -65,7 +65,13 @@ def link_frames(
     model: mujoco.MjModel, data: mujoco.MjData, prefix: str = SLAVE_PREFIX
 ) -> dict[str, tuple[str, np.ndarray]]:
     """Frame -> (parent frame, T_parent_frame) for every body of the arm, at `data.qpos`."""
-    data = _kinematics(model, data)
+    return _links(model, _kinematics(model, data), prefix)
+
+
+def _links(
+    model: mujoco.MjModel, data: mujoco.MjData, prefix: str
+) -> dict[str, tuple[str, np.ndarray]]:
+    """link_frames from poses already computed (`_kinematics`)."""
     out: dict[str, tuple[str, np.ndarray]] = {}
     world: dict[str, np.ndarray] = {topics.FRAME_WORLD: np.eye(4)}
     for b, name, parent in _bodies(model, prefix):
@@ -100,7 +106,7 @@ def robot_parts(model: mujoco.MjModel, prefix: str = SLAVE_PREFIX) -> list[MeshP
     return list(_robot_parts(model, prefix))
 
 
-@cache
+@lru_cache(maxsize=4)
 def _robot_parts(model: mujoco.MjModel, prefix: str) -> tuple[MeshPart, ...]:
     names = {b: name for b, name, _ in _bodies(model, prefix)}
     parts = []
@@ -150,12 +156,11 @@ def tf_frames(
 ) -> dict[str, np.ndarray | tuple[str, np.ndarray]]:
     """What a recording's `/tf` carries at camera rate: the end effector (`tcp_site`) in the
     world, the arm's links, and the moving objects (`object_bodies`), all at `data.qpos`."""
-    links = link_frames(model, data)
-    k = _kinematics(model, data)
+    k = _kinematics(model, data)  # once for the links, the site and the objects
     site = k.site(tcp_site)
     out: dict[str, np.ndarray | tuple[str, np.ndarray]] = {
         topics.FRAME_SLAVE_EE: _pose(site.xpos, site.xmat),
-        **links,
+        **_links(model, k, SLAVE_PREFIX),
     }
     for frame, b in objects:
         out[frame] = _pose(k.xpos[b], k.xmat[b])
