@@ -101,6 +101,21 @@ class MeshBarriers:
         if model.frames[model.getFrameId(TCP_FRAME)].parentJoint != 7:
             raise SafetyConfigError("the TCP frame must hang on joint 7")
         self.lever_bound_m = self._levers()
+        # GJK's warm starts, one per pair: each evaluation starts from the last closest-point
+        # vector of its pair (the answer is the same, in fewer iterations).
+        n = len(self.names) * len(env)
+        self._guess = np.zeros((n, 3))
+        # The front's and the check's outputs, overwritten by each call (`gjk.front`).
+        self._mats, self._vecs = np.zeros((gjk.MATS_ROWS, 7)), np.zeros((gjk.VECS_ROWS, 7))
+        self._h, self._pts, self._nrm = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
+        self._status = np.zeros(n, dtype=np.int64)
+        self._h_end, self._h_mid = np.zeros(n), np.zeros(n)
+        m, v = self._mats, self._vecs
+        self._views = (
+            m[gjk.MATS_J : gjk.MATS_JV0], m[gjk.MATS_H : gjk.MATS_ROWS], v[gjk.VECS_G],
+            v[gjk.VECS_DQ_NOM], v[gjk.VECS_LB], v[gjk.VECS_UB],
+            m[gjk.MATS_JV0 : gjk.MATS_JW], m[gjk.MATS_JW : gjk.MATS_H],
+        )  # fmt: skip
 
     def _levers(self) -> np.ndarray:
         """(G, 7): |d p| <= lever_i . |dq| for every point p of part i (the chain of joint
@@ -134,13 +149,18 @@ class MeshBarriers:
             h[f], pts[f], nrm[f] = d - margin, pa, n
 
     def front(self, q: np.ndarray, u: np.ndarray, params: np.ndarray) -> Front:
-        """`Front` at q for the command u, in one compiled call (`gjk.front`)."""
+        """`Front` at q for the command u, in one compiled call (`gjk.front`). Its arrays are
+        this object's buffers: valid until the next call (copy what must outlive it)."""
         p, env = self.packed, self.env
-        T, J, Jv0, Jw, H, g, dq_nom, ok, lb, ub, h, pts, nrm, status, touching = gjk.front(
-            q, u, self._X, self._T_j7_tcp, p.pf, p.pi, p.verts, env.kind, env.geom, params
-        )
+        h, pts, nrm, status = self._h, self._pts, self._nrm, self._status
+        ok, touching = gjk.front(
+            q, u, self._X, self._T_j7_tcp, p.pf, p.pi, p.verts, env.kind, env.geom, params,
+            self._guess, self._mats, self._vecs, h, pts, nrm, status,
+        )  # fmt: skip
         if touching:
+            T = gjk.joint_placements(q, self._X)
             self._touching(T, status, params[1], h, pts, nrm)
+        J, H, g, dq_nom, lb, ub, Jv0, Jw = self._views
         return Front(J, H, g, dq_nom if ok else None, lb, ub, h, Jv0, Jw, (pts, nrm))
 
     def rows(self, front: Front, active: np.ndarray) -> np.ndarray:
@@ -149,13 +169,22 @@ class MeshBarriers:
         return gjk.witness_rows(pts, nrm, active, len(self.env), pi, front.Jv0, front.Jw)
 
     def check(
-        self, q: np.ndarray, dq: np.ndarray, h: np.ndarray, margin: float, mid_tol: float
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        h: np.ndarray,
+        margin: float,
+        mid_tol: float,
+        normals: np.ndarray,
     ) -> tuple[int, np.ndarray, np.ndarray]:
-        """(pairs breaking invariance, h at q + dq, h at q + dq / 2) (`gjk.check_step`)."""
+        """(pairs breaking invariance, h at q + dq, h at q + dq / 2) (`gjk.check_step`);
+        `normals`: the pairs' normals at q (`Front.aux`); a pair in contact at the end or the
+        midpoint has its separating-axis bound along it as its h (a lower bound)."""
         p, env = self.packed, self.env
-        bad, h_end, h_mid, touching = gjk.check_step(
+        h_end, h_mid = self._h_end, self._h_mid
+        bad, touching = gjk.check_step(
             q, dq, h, self.lever_bound_m, self._X, p.pf, p.pi, p.verts, env.kind, env.geom,
-            margin, mid_tol,
+            margin, mid_tol, normals, self._guess, h_end, h_mid,
         )  # fmt: skip
         if touching:  # a pair in contact: its depth from coal, then count again
             h_end = self.at_q(q + dq, margin, 0.0)

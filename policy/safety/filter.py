@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from policy.safety import kernels
+from policy.safety import assess, kernels
 from policy.safety.barriers import MeshBarriers, SphereBarriers
 from policy.safety.config import FilterConfig
 from policy.safety.distance import Environment
@@ -64,7 +64,7 @@ from policy.safety.workcells import workcell
 
 logger = logging.getLogger(__name__)
 
-_NO_PAIRS = np.zeros(0, dtype=int)
+_NO_PAIRS = np.zeros(0, dtype=np.int64)
 _NO_ERRORS = np.zeros(0)
 _NO_ROWS = np.zeros((0, N_JOINTS))
 _MAX_RESOLVES = 3  # re-solves that add dropped pairs
@@ -208,15 +208,16 @@ class SafetyFilter:
             return self._stopped(t0, "oversized_input", gripper)
 
         barriers = self._barriers
-        fr = barriers.front(q, u6, self._params)
-        J, H, g, dq_nom, lb, ub, h = fr.J, fr.H, fr.g, fr.dq_nom, fr.lb, fr.ub, fr.h
-        if dq_nom is None:  # H is symmetric positive definite (damping > 0): never
+        fr = barriers.front(q, u6, self._params)  # its arrays live until the next step
+        J, H, g, lb, ub, h = fr.J, fr.H, fr.g, fr.lb, fr.ub, fr.h
+        if fr.dq_nom is None:  # H is symmetric positive definite (damping > 0): never
             return self._stopped(t0, "solver_failure", gripper)
+        dq_nom = fr.dq_nom.copy()  # the result keeps it
         active = kernels.select_active(h, cfg.activation_distance_m, cfg.max_constraints)
 
         solve_us = 0.0
         dq: np.ndarray | None
-        tighten: np.ndarray | None = None  # second-order corrections of the rows, per pair [m]
+        tighten = _NO_ERRORS  # second-order corrections of the rows, per pair [m] (none yet)
         corrections = 0
         for _ in range(_MAX_RESOLVES + _MAX_CORRECTIONS):
             status, reason = FilterStatus.SOLVED, ""
@@ -224,10 +225,7 @@ class SafetyFilter:
             # A pair already inside (h < 0) is asked to recover all of it, not a gamma
             # fraction (still a CBF condition): a start inside an obstacle gets out in a few
             # steps instead of approaching the boundary geometrically.
-            h_act = h[active]
-            lower = np.where(h_act < 0.0, -h_act, -cfg.gamma * h_act)
-            if tighten is not None:
-                lower += tighten[active]
+            lower = assess.lower_bounds(h, active, cfg.gamma, tighten)
             if kernels.feasible(dq_nom, A, lower, lb, ub, 0.0):
                 dq = dq_nom
             else:
@@ -244,29 +242,25 @@ class SafetyFilter:
                     why = "solver_failure" if status is FilterStatus.SOLVED else "fallback_failure"
                     return self._stopped(t0, why, gripper, dq_nom, J, h, active, solve_us)
             proof = (active, A, lower) if status is FilterStatus.SOLVED else None
-            bad, e_bad = self._violations(q, dq, h, proof, A, active)
-            if len(bad) == 0:
+            n_bad, new, rows, err = self._violations(q, dq, h, fr.aux, proof, A, active)
+            if n_bad == 0:
                 break
-            new = np.setdiff1d(bad, active, assume_unique=True)
             if len(new) and len(active) + len(new) <= self._max_rows:
-                active = np.union1d(active, new)  # a dropped pair matters: add it, re-solve
+                active = assess.merge(active, new)  # a dropped pair matters: add it, re-solve
                 continue
-            rows = np.searchsorted(active, bad)
-            rows = rows[(rows < len(active)) & (active[np.minimum(rows, len(active) - 1)] == bad)]
             if status is FilterStatus.SOLVED and corrections < _MAX_CORRECTIONS and len(rows):
                 # Rows broken by the curvature of h(q): the linear prediction h + A dq overshot
                 # the exact h(q + dq) by e. Ask the next solve for that much more (a second-
                 # order correction, as in SQP): the arm keeps sliding along a curved boundary.
-                pairs = active[rows]
-                e = e_bad[np.searchsorted(bad, pairs)]
-                if tighten is None:
+                if len(tighten) == 0:
                     tighten = np.zeros(len(h))
-                tighten[pairs] += _CORRECTION_GAIN * np.maximum(e, 0.0) + _CORRECTION_FLOOR_M
+                e = _CORRECTION_GAIN * np.maximum(err, 0.0) + _CORRECTION_FLOOR_M
+                tighten[active[rows]] += e
                 corrections += 1
                 continue
             # Still broken (or no room left for more rows): shrink the step towards dq = 0,
             # where every pair holds.
-            dq = self._backtrack(q, dq, h)
+            dq = self._backtrack(q, dq, h, fr.aux)
             if dq is None:
                 return self._stopped(t0, "backtracking_failed", gripper, dq_nom, J, h, active)
             reason = reason or "backtracked"
@@ -286,18 +280,23 @@ class SafetyFilter:
         q: np.ndarray,
         dq: np.ndarray,
         h: np.ndarray,
+        aux: Any,
         proof: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         A: np.ndarray | None = None,
         active: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Sorted flat pairs whose exact h breaks invariance after the step, and for each the
-        error of the rows' prediction that a re-solve must make up [m].
+    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs whose exact h breaks invariance after the step (`assess.sort_violations`:
+        how many, those that are not rows, the rows among them and the error of each row's
+        prediction that a re-solve must make up [m]).
 
         Spheres: h(q + dq) >= min(h, 0), skipped when `kernels.invariance_proved` shows from
         `proof` = (active, A, lower) of the QP just solved that it holds. Mesh: the same at
         q + dq and, within `midpoint_tolerance_m`, at the midpoint q + dq / 2 (the joint-space
         segment an interpolating controller follows bows out between its ends); skipped when
-        no part can reach an obstacle (`gjk.far_proof`)."""
+        no part can reach an obstacle (`gjk.far_proof`). `aux`: the step's `Front.aux`."""
+        if A is None or active is None:
+            A, active = _NO_ROWS, _NO_PAIRS
+        m, tol = self.config.margin_m, self.config.midpoint_tolerance_m
         if isinstance(self._barriers, SphereBarriers):
             if proof is not None:
                 active_p, A_p, lower = proof
@@ -306,47 +305,20 @@ class SafetyFilter:
                 if kernels.invariance_proved(
                     h, self._n_prims, lever, lever_max, dq, active_p, A_p, lower, keep
                 ):
-                    return _NO_PAIRS, _NO_ERRORS
-            h_new = self._barriers.at_q(q + dq, self.config.margin_m)
-            bad = np.flatnonzero(h_new < np.minimum(h, 0.0))
-            return bad, self._prediction_error(bad, h, dq, A, active, h_new[bad], 1.0)
-        m, tol = self.config.margin_m, self.config.midpoint_tolerance_m
-        n_bad, h_end, h_mid = self._barriers.check(q, dq, h, m, tol)
+                    return 0, _NO_PAIRS, _NO_PAIRS, _NO_ERRORS
+            h_new = self._barriers.at_q(q + dq, m)
+            return assess.sort_violations(h, h_new, h_new, tol, False, dq, A, active)
+        n_bad, h_end, h_mid = self._barriers.check(q, dq, h, m, tol, aux[1])
         if n_bad == 0:
-            return _NO_PAIRS, _NO_ERRORS
-        floor = np.minimum(h, 0.0)
-        bad_end = h_end < floor
-        bad_mid = h_mid < floor - tol
-        bad = np.flatnonzero(bad_end | bad_mid)
-        e_end = self._prediction_error(bad, h, dq, A, active, h_end[bad], 1.0)
-        # A row lifted by e lifts the midpoint by ~e / 2: ask twice the midpoint's deficit.
-        e_mid = self._prediction_error(bad, h, dq, A, active, h_mid[bad], 0.5) * 2.0
-        return bad, np.maximum(np.where(bad_end[bad], e_end, 0.0), e_mid)
+            return 0, _NO_PAIRS, _NO_PAIRS, _NO_ERRORS
+        return assess.sort_violations(h, h_end, h_mid, tol, True, dq, A, active)
 
-    def _prediction_error(
-        self,
-        bad: np.ndarray,
-        h: np.ndarray,
-        dq: np.ndarray,
-        A: np.ndarray | None,
-        active: np.ndarray | None,
-        h_exact: np.ndarray,
-        fraction: float,
-    ) -> np.ndarray:
-        """e = h + fraction * A dq - h_exact of the bad pairs that are QP rows (0 otherwise)."""
-        e = np.zeros(len(bad))
-        if A is None or active is None or len(active) == 0:
-            return e
-        rows = np.searchsorted(active, bad)
-        ok = (rows < len(active)) & (active[np.minimum(rows, len(active) - 1)] == bad)
-        r = rows[ok]
-        e[ok] = h[bad[ok]] + fraction * (A[r] @ dq) - h_exact[ok]
-        return e
-
-    def _backtrack(self, q: np.ndarray, dq: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    def _backtrack(
+        self, q: np.ndarray, dq: np.ndarray, h: np.ndarray, aux: Any
+    ) -> np.ndarray | None:
         for _ in range(_MAX_HALVINGS):
             dq = 0.5 * dq
-            if len(self._violations(q, dq, h)[0]) == 0:
+            if self._violations(q, dq, h, aux)[0] == 0:
                 return dq
         return None
 

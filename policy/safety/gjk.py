@@ -33,7 +33,7 @@ from policy.safety.kernels import BOX as OBS_BOX
 from policy.safety.kernels import HALFSPACE as OBS_HALFSPACE
 from policy.safety.kernels import _sd, point_row
 
-FAR, EXACT, TOUCHING = 0, 1, 2
+FAR, EXACT, TOUCHING, BOUND = 0, 1, 2, 3
 CONVEX, BOX, CYLINDER = 0, 1, 2
 TOUCH_M = 1e-7
 _MAX_ITER = 128
@@ -234,16 +234,24 @@ def gjk_distance(
     ws: np.ndarray,
     lam: np.ndarray,
     idx: np.ndarray,
-) -> float:
-    """Distance between shapes A and B (witness points into pa, pb), or -1.0 when they
-    intersect or are closer than TOUCH_M (then pa, pb are undefined). `ws` (30, 3), `lam`
-    (8,), `idx` (8,) int64 are scratch space."""
+    v0: np.ndarray,
+    stop_above: float,
+) -> tuple[float, int]:
+    """(distance, EXACT) between shapes A and B (witness points into pa, pb); (a lower bound
+    >= stop_above, FAR) as soon as GJK proves the distance is at least `stop_above`; (-1.0,
+    TOUCHING) when they intersect or are closer than TOUCH_M. pa, pb are set only for EXACT.
+    `ws` (30, 3), `lam` (8,), `idx` (8,) int64 are scratch space. `v0` (3,): the first search
+    direction (a warm start, e.g. pa - pb of the pair at a nearby configuration), or zeros:
+    from B's centre to A's; the answer does not depend on it (the bounds meet within
+    _GAP_M), the iterations do. Every iteration's v . w / |v| is a lower bound (the gap along
+    v), the first one's included, so a far pair with a good v0 costs two support calls."""
     W, A, B = ws[0:4], ws[4:8], ws[8:12]
     W2, A2, B2 = ws[12:16], ws[16:20], ws[20:24]
     tmp, dl, d, sup_a, sup_b, v = ws[24], ws[25], ws[26], ws[27], ws[28], ws[29]
     tl, ti = lam[4:8], idx[4:8]
+    warm = v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2] > 1e-24
     for a in range(3):
-        v[a] = ta[a] - tb[a]
+        v[a] = v0[a] if warm else ta[a] - tb[a]
     if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-24:
         v[0] = 1.0
     n = 0
@@ -251,17 +259,19 @@ def gjk_distance(
     for it in range(_MAX_ITER):
         vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
         if it > 0 and vv < TOUCH_M * TOUCH_M:
-            return -1.0
+            return -1.0, TOUCHING
         for a in range(3):
             d[a] = -v[a]
         _support(ka, Ra, ta, sa, va, d, tmp, dl, sup_a)
         _support(kb, Rb, tb, sb, vb, v, tmp, dl, sup_b)
         wx, wy, wz = sup_a[0] - sup_b[0], sup_a[1] - sup_b[1], sup_a[2] - sup_b[2]
+        vw = v[0] * wx + v[1] * wy + v[2] * wz
+        norm = np.sqrt(vv)
+        if vw > 0.0:
+            lower = max(lower, vw / norm)
+            if lower >= stop_above:
+                return lower, FAR
         if it > 0:
-            vw = v[0] * wx + v[1] * wy + v[2] * wz
-            norm = np.sqrt(vv)
-            if vw > 0.0:
-                lower = max(lower, vw / norm)
             if norm - lower <= _GAP_M:
                 break
             duplicate = False
@@ -285,7 +295,7 @@ def gjk_distance(
         else:
             m = _closest_tetra(W, lam, idx, tl, ti)
             if m == 4:
-                return -1.0
+                return -1.0, TOUCHING
         for r in range(n):
             for a in range(3):
                 W2[r, a], A2[r, a], B2[r, a] = W[r, a], A[r, a], B[r, a]
@@ -296,14 +306,14 @@ def gjk_distance(
                 v[a] += lam[r] * W[r, a]
         n = m
     if lower < TOUCH_M:
-        return -1.0
+        return -1.0, TOUCHING
     pa[:] = 0.0
     pb[:] = 0.0
     for r in range(n):
         for a in range(3):
             pa[a] += lam[r] * A[r, a]
             pb[a] += lam[r] * B[r, a]
-    return lower
+    return lower, EXACT
 
 
 # Packed parts (`collision.PackedParts`): pf (G, 19) = pose in the joint frame (R row-major,
@@ -353,6 +363,36 @@ def joint_placements(q: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _sat_gap(
+    kind: int,
+    Ra: np.ndarray,
+    ta: np.ndarray,
+    sa: np.ndarray,
+    va: np.ndarray,
+    kb: int,
+    Rb: np.ndarray,
+    tb: np.ndarray,
+    sb: np.ndarray,
+    vb: np.ndarray,
+    n: np.ndarray,
+    pa: np.ndarray,
+    pb: np.ndarray,
+    tmp: np.ndarray,
+    dl: np.ndarray,
+    d: np.ndarray,
+) -> float:
+    """The separation of A from B along the unit axis n: min over A of n . x minus max over B
+    of n . y (A's deepest point along -n into pa). A lower bound on their signed distance for
+    any n, inside or out (a separating-axis bound): the overlap of two convex sets along any
+    axis is at least their penetration depth, and their gap along it at most their distance."""
+    for a in range(3):
+        d[a] = -n[a]
+    _support(kind, Ra, ta, sa, va, d, tmp, dl, pa)
+    _support(kb, Rb, tb, sb, vb, n, tmp, dl, pb)
+    return _dot(n, pa) - _dot(n, pb)
+
+
+@njit(cache=True)
 def _barriers(
     T: np.ndarray,
     pf: np.ndarray,
@@ -366,14 +406,24 @@ def _barriers(
     pts: np.ndarray,
     nrm: np.ndarray,
     status: np.ndarray,
+    guess: np.ndarray,
+    axes: np.ndarray,
 ) -> None:
+    """Fill h, pts, nrm, status of every pair at the joint placements T.
+
+    `guess` (G * P, 3) or (0, 3): GJK's warm starts per pair, read and updated in place.
+    `axes` (G * P, 3) or (0, 3): per pair a unit normal from a nearby configuration (zeros:
+    none); a pair GJK finds in contact gets the separating-axis bound along it (status BOUND,
+    h a lower bound, not the depth) instead of staying TOUCHING for coal's EPA."""
     G, P = pi.shape[0], obs_kind.shape[0]
     Ra, ta, c = np.empty((3, 3)), np.empty(3), np.empty(3)
     pa, pb = np.empty(3), np.empty(3)
     tmp, dl, d = np.empty(3), np.empty(3), np.empty(3)
     Rb, tb, sb = np.empty((3, 3)), np.empty(3), np.empty(3)
     empty = np.zeros((0, 3))
+    no_guess = np.zeros(3)
     ws, lam, idx = np.empty((30, 3)), np.zeros(8), np.zeros(8, dtype=np.int64)
+    warm, bounded = guess.shape[0] > 0, axes.shape[0] > 0
     for i in range(G):
         M = T[pi[i, PI_JOINT]]
         for r in range(3):
@@ -408,14 +458,34 @@ def _barriers(
                 tb[r] = obs_geom[k, 9 + r]
                 sb[r] = obs_geom[k, 12 + r]
             kb = BOX if obs_kind[k] == OBS_BOX else CYLINDER
-            dist = gjk_distance(kind, Ra, ta, sa, va, kb, Rb, tb, sb, empty, pa, pb, ws, lam, idx)
-            if dist < 0.0:
+            v0 = guess[p] if warm else no_guess
+            dist, found = gjk_distance(
+                kind, Ra, ta, sa, va, kb, Rb, tb, sb, empty, pa, pb, ws, lam, idx, v0,
+                activation + margin,
+            )  # fmt: skip
+            if found == FAR:  # proved beyond activation: its bound, like the broad phase's
+                h[p] = dist - margin
+                if warm:
+                    for a in range(3):
+                        guess[p, a] = ws[29, a]  # GJK's last search direction
+                continue
+            if found == TOUCHING:
                 h[p] = lb
                 status[p] = TOUCHING
+                if bounded and _dot(axes[p], axes[p]) > 0.25:
+                    n = axes[p]
+                    h[p] = _sat_gap(
+                        kind, Ra, ta, sa, va, kb, Rb, tb, sb, empty, n, pa, pb, tmp, dl, d
+                    ) - margin  # fmt: skip
+                    for a in range(3):
+                        pts[p, a], nrm[p, a] = pa[a], n[a]
+                    status[p] = BOUND
                 continue
             h[p] = dist - margin
             for a in range(3):
                 pts[p, a], nrm[p, a] = pa[a], (pa[a] - pb[a]) / dist
+                if warm:
+                    guess[p, a] = pa[a] - pb[a]
             status[p] = EXACT
 
 
@@ -436,7 +506,10 @@ def barriers(
     n = pi.shape[0] * obs_kind.shape[0]
     h, pts, nrm = np.empty(n), np.zeros((n, 3)), np.zeros((n, 3))
     status = np.zeros(n, dtype=np.int64)
-    _barriers(T, pf, pi, verts, obs_kind, obs_geom, margin, activation, h, pts, nrm, status)
+    none = np.zeros((0, 3))
+    _barriers(
+        T, pf, pi, verts, obs_kind, obs_geom, margin, activation, h, pts, nrm, status, none, none
+    )
     return h, pts, nrm, status
 
 
@@ -548,6 +621,13 @@ def _cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
     return x, True
 
 
+# The front's outputs, written in place (`front`): mats (19, 7) = J (rows 0-5), Jv0 (6-8), Jw
+# (9-11), H (12-18); vecs (4, 7) = g, dq_nom, lb, ub. In place because each array numba returns
+# costs ~1 us to box, which at 13 arrays was a tenth of a step.
+MATS_J, MATS_JV0, MATS_JW, MATS_H, MATS_ROWS = 0, 6, 9, 12, 19
+VECS_G, VECS_DQ_NOM, VECS_LB, VECS_UB, VECS_ROWS = 0, 1, 2, 3, 4
+
+
 @njit(cache=True)
 def front(
     q: np.ndarray,
@@ -560,15 +640,29 @@ def front(
     obs_kind: np.ndarray,
     obs_geom: np.ndarray,
     params: np.ndarray,
-):
+    guess: np.ndarray,
+    mats: np.ndarray,
+    vecs: np.ndarray,
+    h: np.ndarray,
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    status: np.ndarray,
+) -> tuple[bool, int]:
     """Everything the QP of one step needs, at q for the command u (6,): kinematics, the
     objective H = J^T J + lambda I and g = J^T u, the nominal step H^-1 g, the joint-step
-    bounds, and the barriers of every pair. params = (damping, margin, activation, max joint
-    step, q_min (7), q_max (7))."""
+    bounds (into mats and vecs, see above), and the barriers of every pair (h, pts, nrm,
+    status). params = (damping, margin, activation, max joint step, q_min (7), q_max (7));
+    guess: GJK's warm starts (`_barriers`). Returns (H is positive definite, pairs touching)."""
     T, J, Jv0, Jw = _kinematics(q, X, T_j7_tcp)
     lam, margin, activation, step = params[0], params[1], params[2], params[3]
-    H = np.empty((7, 7))
-    g = np.empty(7)
+    H = mats[MATS_H:MATS_ROWS]
+    g = vecs[VECS_G]
+    for j in range(7):
+        for r in range(6):
+            mats[MATS_J + r, j] = J[r, j]
+        for r in range(3):
+            mats[MATS_JV0 + r, j] = Jv0[r, j]
+            mats[MATS_JW + r, j] = Jw[r, j]
     for i in range(7):
         g[i] = 0.0
         for r in range(6):
@@ -579,18 +673,18 @@ def front(
                 s += J[r, i] * J[r, j]
             H[i, j] = s + (lam if i == j else 0.0)
     dq_nom, ok = _cholesky_solve(H, g)
-    lb, ub = np.empty(7), np.empty(7)
     for j in range(7):
-        lb[j] = min(max(params[4 + j] - q[j], -step), step)
-        ub[j] = min(max(params[11 + j] - q[j], -step), step)
-    n = pi.shape[0] * obs_kind.shape[0]
-    h, pts, nrm = np.empty(n), np.zeros((n, 3)), np.zeros((n, 3))
-    status = np.zeros(n, dtype=np.int64)
-    _barriers(T, pf, pi, verts, obs_kind, obs_geom, margin, activation, h, pts, nrm, status)
+        vecs[VECS_DQ_NOM, j] = dq_nom[j]
+        vecs[VECS_LB, j] = min(max(params[4 + j] - q[j], -step), step)
+        vecs[VECS_UB, j] = min(max(params[11 + j] - q[j], -step), step)
+    none = np.zeros((0, 3))
+    _barriers(
+        T, pf, pi, verts, obs_kind, obs_geom, margin, activation, h, pts, nrm, status, guess, none
+    )
     touching = 0
-    for p in range(n):
+    for p in range(h.shape[0]):
         touching += status[p] == TOUCHING
-    return T, J, Jv0, Jw, H, g, dq_nom, ok, lb, ub, h, pts, nrm, status, touching
+    return ok, touching
 
 
 @njit(cache=True)
@@ -607,28 +701,41 @@ def check_step(
     obs_geom: np.ndarray,
     margin: float,
     mid_tol: float,
-):
+    normals: np.ndarray,
+    guess: np.ndarray,
+    h_end: np.ndarray,
+    h_mid: np.ndarray,
+) -> tuple[int, bool]:
     """The exact check of a step (`SafetyFilter._violations`): h at q + dq and at q + dq / 2
     (pairs whose broad-phase bound is >= 0 left at it), the number of pairs breaking
     invariance (at the end: h_end < min(h, 0); at the midpoint, by more than mid_tol) and
-    whether a pair touched (then the caller measures it with coal). Nothing is evaluated
-    when `far_proof` shows no pair can be reached."""
+    whether a pair touched without a normal (then the caller measures it with coal). h_end
+    and h_mid are written in place. Nothing is evaluated (both are h) when `far_proof` shows
+    no pair can be reached.
+
+    A pair in contact at the end or the midpoint (sliding along a surface at zero margin) is
+    bounded along its normal at q, `normals` (`_sat_gap`), instead of measured: its h is a
+    lower bound, so a pair that passes on it passes, and one that fails asks the re-solve for
+    at least what it needs. Only a pair in contact without a normal at q goes to coal."""
     n = h.shape[0]
     P = obs_kind.shape[0]
     if far_proof(h, lever, dq, P):
-        return 0, h, h, False
-    h_end, h_mid = np.empty(n), np.empty(n)
+        h_end[:] = h
+        h_mid[:] = h
+        return 0, False
     pts, nrm = np.zeros((n, 3)), np.zeros((n, 3))
     st_end, st_mid = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     qe, qm = q + dq, q + 0.5 * dq
-    _barriers(joint_placements(qe, X), pf, pi, verts, obs_kind, obs_geom, margin, 0.0,
-              h_end, pts, nrm, st_end)  # fmt: skip
+    # The midpoint first: the warm starts are left at the end, where the next step begins.
     _barriers(joint_placements(qm, X), pf, pi, verts, obs_kind, obs_geom, margin, 0.0,
-              h_mid, pts, nrm, st_mid)  # fmt: skip
+              h_mid, pts, nrm, st_mid, guess, normals)  # fmt: skip
+    _barriers(joint_placements(qe, X), pf, pi, verts, obs_kind, obs_geom, margin, 0.0,
+              h_end, pts, nrm, st_end, guess, normals)  # fmt: skip
     bad, touching = 0, False
     for p in range(n):
         floor = min(h[p], 0.0)
+        end_bad, mid_bad = h_end[p] < floor, h_mid[p] < floor - mid_tol
         touching |= st_end[p] == TOUCHING or st_mid[p] == TOUCHING
-        if h_end[p] < floor or h_mid[p] < floor - mid_tol:
+        if end_bad or mid_bad:
             bad += 1
-    return bad, h_end, h_mid, touching
+    return bad, touching

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.safety import kernels
+from policy.safety import assess
 from policy.safety.config import FilterConfig
 from policy.safety.kinematics import N_JOINTS
 from policy.safety.qp import QpSolution, QpSolver, QpStatus
@@ -34,10 +34,10 @@ def checked(
 ) -> np.ndarray | None:
     """A solver's answer clipped to the joint bounds, or None if it is not finite or violates a
     bound or a row by more than `tol`."""
-    if x is None or not kernels.feasible(x, A[:0], lower[:0], lb, ub, tol):  # NaN fails too
+    if x is None:
         return None
-    x = np.minimum(np.maximum(x, lb), ub)
-    return x if kernels.feasible(x, A, lower, lb, ub, tol) else None
+    out, ok = assess.clip_checked(x, A, lower, lb, ub, tol)
+    return out if ok else None
 
 
 def fallback_step(

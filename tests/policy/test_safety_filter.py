@@ -301,3 +301,50 @@ def test_known_boundary_counterexample_slides_instead_of_stopping(filters):
     to stop there. The second-order correction keeps it moving."""
     closed_loop = test_closed_loop_never_lets_a_sphere_into_an_obstacle_nor_a_joint_past_its_limit
     closed_loop.hypothesis.inner_test(filters, "mirror", 51039)
+
+
+def test_a_result_keeps_its_values_after_the_next_step(filters):
+    """The filter reuses its buffers between steps; what a result holds must not change."""
+    f = filters["buried"]
+    q = f.home_q
+    first = f.step(q, np.array([0.0, 0.0, -0.02, 0.0, 0.0, 0.0]))
+    kept = {
+        k: np.array(v, copy=True) for k, v in first.as_dict().items() if k.startswith(("dq", "ee"))
+    }
+    kept_h = first.active_h_m.copy()
+    for u in ([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.01, -0.01, 0.1, 0.0, 0.0]):
+        f.step(q + first.dq_safe, np.array(u))
+    for k, v in kept.items():
+        np.testing.assert_array_equal(np.asarray(first.as_dict()[k]), v, err_msg=k)
+    np.testing.assert_array_equal(first.active_h_m, kept_h)
+
+
+def test_sorting_a_steps_violations_matches_a_plain_numpy_reading():
+    """`assess.sort_violations` (compiled) against the rule written out in numpy."""
+    from policy.safety import assess
+
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        n, tol = int(rng.integers(1, 40)), 5e-4
+        h = rng.normal(0.0, 0.01, n)
+        h_end = h + rng.normal(0.0, 0.005, n)
+        h_mid = h + rng.normal(0.0, 0.005, n)
+        active = np.sort(rng.choice(n, int(rng.integers(0, n + 1)), replace=False)).astype(np.int64)
+        A, dq = rng.normal(size=(len(active), 7)), rng.normal(0.0, 0.05, 7)
+        for use_mid in (False, True):
+            floor = np.minimum(h, 0.0)
+            end_bad = h_end < floor
+            bad = np.flatnonzero(end_bad | (use_mid & (h_mid < floor - tol)))
+            is_row = np.isin(bad, active)
+            rows = np.searchsorted(active, bad[is_row])
+            s = A[rows] @ dq
+            b = bad[is_row]
+            err = np.where(end_bad[b], h[b] + s - h_end[b], 0.0)
+            if use_mid:
+                err = np.maximum(err, 2.0 * (h[b] + 0.5 * s - h_mid[b]))
+            got = assess.sort_violations(h, h_end, h_mid, tol, use_mid, dq, A, active)
+            assert got[0] == len(bad)
+            np.testing.assert_array_equal(got[1], bad[~is_row])
+            np.testing.assert_array_equal(got[2], rows)
+            np.testing.assert_allclose(got[3], err, rtol=0, atol=1e-15)
+            np.testing.assert_array_equal(assess.merge(active, got[1]), np.union1d(active, got[1]))

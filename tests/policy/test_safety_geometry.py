@@ -273,3 +273,99 @@ def test_mesh_distances_agree_with_coal(ee):
                 pairs += 1
     assert pairs >= 60 * len(mesh.parts) * 3
     assert worst < 5e-6, f"GJK and coal differ by {worst * 1e6:.2f} um"
+
+
+def _part_pose(mesh, T: np.ndarray, i: int):
+    """(kind, R, t, size, vertices) of part i posed by the joint placements T (world)."""
+    part = mesh.parts[i]
+    M = T[part.joint] @ part.T_joint_part
+    p = mesh.packed
+    kind = int(p.pi[i, 1])
+    return (
+        kind,
+        M[:3, :3].copy(),
+        M[:3, 3].copy(),
+        p.pf[i, 12:15].copy(),
+        p.verts[p.pi[i, 2] : p.pi[i, 3]],
+    )
+
+
+def test_warm_starts_and_early_outs_keep_gjks_answer():
+    """GJK started from the last step's closest-point vectors (a walk through configurations)
+    gives the cold start's distance, and a pair it leaves out as beyond activation has a lower
+    bound at or above activation and at or below the exact distance."""
+    from policy.safety import gjk
+    from policy.safety.barriers import MeshBarriers
+    from policy.safety.workcells import workcell
+
+    robot = PandaKinematics.for_end_effector("scoop")
+    env = Environment(workcell("buried").primitives)
+    mesh = MeshBarriers(robot, env)
+    p = mesh.packed
+    rng = np.random.default_rng(5)
+    q = np.array(workcell("buried").home_q)
+    guess, none = np.zeros((len(mesh.names) * len(env), 3)), np.zeros((0, 3))
+    n = len(guess)
+    checked = far = 0
+    for _ in range(300):
+        q = np.clip(q + rng.normal(0.0, 0.03, 7), robot.q_min_rad, robot.q_max_rad)
+        T = gjk.joint_placements(q, mesh._X)
+        cold = mesh.at_q(q, 0.0)
+        h, pts, nrm, status = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, int)
+        gjk._barriers(T, p.pf, p.pi, p.verts, env.kind, env.geom, 0.0, 0.08, h, pts, nrm,
+                      status, guess, none)  # fmt: skip
+        exact, out = status == gjk.EXACT, status == gjk.FAR  # (the walk may touch: coal's)
+        np.testing.assert_allclose(h[exact], cold[exact], atol=2e-8)
+        assert np.all(h[out] >= 0.08) and np.all(h[out] <= cold[out] + 1e-9)
+        checked, far = checked + int(exact.sum()), far + int(out.sum())
+    assert checked > 1000 and far > 1000
+
+
+def test_the_separating_axis_bound_never_exceeds_the_signed_distance():
+    """Pairs in contact (coal's EPA: an independent implementation): along any axis the bound
+    is at most the signed distance, and along coal's normal it is the signed distance."""
+    import coal
+
+    from policy.safety import gjk
+    from policy.safety.barriers import MeshBarriers
+
+    rng = np.random.default_rng(11)
+    robot = PandaKinematics.for_end_effector("gripper")
+    mesh = MeshBarriers(robot, Environment([Box.at("b", np.eye(4), (0.1, 0.1, 0.1))]))
+    pairs, worst_over, worst_gap = 0, -np.inf, 0.0
+    scratch = [np.empty(3) for _ in range(5)]
+    for _ in range(60):
+        q = rng.uniform(robot.q_min_rad, robot.q_max_rad)
+        i = int(rng.integers(len(mesh.parts)))
+        kind, Ra, ta, sa, va = _part_pose(mesh, robot.joint_placements(q), i)
+        # an obstacle straddling the part's surface: centred near one of its support points
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        tmp, dl, sup = np.empty(3), np.empty(3), np.empty(3)
+        gjk._support(kind, Ra, ta, sa, va, d, tmp, dl, sup)
+        half = rng.uniform(0.02, 0.08, 3)
+        R = _rot(rng)
+        centre = sup + d * rng.uniform(-0.01, 0.01) + R @ (rng.uniform(-0.5, 0.5, 3) * half)
+        if rng.random() < 0.5:
+            kb, sb, shape = gjk.BOX, half, coal.Box(*(2.0 * half))
+        else:
+            kb, sb = gjk.CYLINDER, np.array([half[0], half[1], 0.0])
+            shape = coal.Cylinder(half[0], 2.0 * half[1])
+        res = coal.DistanceResult()
+        dist = coal.distance(
+            mesh._shape("part", i), coal.Transform3s(Ra, ta), shape,
+            coal.Transform3s(R, centre), coal.DistanceRequest(), res,
+        )  # fmt: skip
+        if dist >= 0.0:
+            continue
+        axes = [-np.array(res.normal)] + [a / np.linalg.norm(a) for a in rng.normal(size=(8, 3))]
+        gaps = [
+            gjk._sat_gap(kind, Ra, ta, sa, va, kb, R, centre, sb, np.zeros((0, 3)), n, *scratch)
+            for n in axes
+        ]
+        worst_over = max(worst_over, max(gaps) - dist)
+        worst_gap = max(worst_gap, abs(gaps[0] - dist))
+        pairs += 1
+    assert pairs >= 20
+    assert worst_over <= 1e-7, f"a bound {worst_over * 1e6:.2f} um above the signed distance"
+    assert worst_gap <= 1e-5, f"along coal's normal the bound is {worst_gap * 1e6:.2f} um off"
