@@ -19,9 +19,12 @@ How d is computed:
   (the returned distance is GJK's lower bound v . w / |v|, never above the true distance).
   When A and B intersect (or are closer than `TOUCH_M`), GJK reports it and the caller
   computes the depth with coal's EPA (`barriers.MeshBarriers`): that happens only when the
-  arm already is inside an obstacle.
+  arm already is inside an obstacle. GJK starts from the pair's last closest-point vector (a
+  warm start) and stops once its lower bound passes `activation` (status FAR).
 - a broad phase first: d >= sd_B(c) - r for A's bounding sphere (c, r), so pairs whose bound
   is above `activation` are left at that bound (status FAR) and cost no GJK.
+- in the check of a step, a pair in contact gets the separating-axis bound along its normal at
+  the step's start instead of its depth (`_sat_gap`, status BOUND): a lower bound of d.
 """
 
 from __future__ import annotations
