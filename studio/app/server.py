@@ -32,6 +32,8 @@ from studio.app.state import StudioState
 from studio.app.streaming import PANE_HZ, SensorThread
 from studio.app.teleop_tab import PANES, TeleopTab
 from studio.app.train_tab import TrainTab
+from studio.hardware.bench import BenchConfig
+from studio.hardware.camera_rig import rig_factory
 from studio.sim.scene import WorldConfig
 
 log = logging.getLogger(__name__)
@@ -52,6 +54,7 @@ class StudioServer:
         data_dir: str | Path = "data",
         pane_hz: float = PANE_HZ,
         pane_port: int | None = None,
+        bench: BenchConfig | None = None,
     ):
         if host not in LOCAL_HOSTS:
             log.warning("serving on %s: the page has no authentication", host)
@@ -99,7 +102,12 @@ class StudioServer:
             self.replay = ReplayTab(self.server, self.state, self.control, self.data, self.panes)
         self.live = LiveScene(self.server)
         self.sensors = SensorThread(
-            self.state, self.physics, self.recording, [self.live, self.teleop], pane_hz=pane_hz
+            self.state,
+            self.physics,
+            self.recording,
+            [self.live, self.teleop],
+            pane_hz=pane_hz,
+            rig_factory=rig_factory(bench),
         )
         self.dataset.on_view = lambda: self._set_view("episode")
         self.replay.on_view = lambda: self._set_view("replay")

@@ -2,7 +2,8 @@
 
 At the camera rate (30 Hz, wall clock) it copies the state between two physics steps
 (`state.lock`), renders RGB / thermal / depth with its own `SensorRig` (its GL context is bound
-to this thread), hands the frames to an open recording, and updates the live 3D scene and the
+to this thread; with a bench file, `studio.hardware.camera_rig` takes the views from the
+bench's cameras), hands the frames to an open recording, and updates the live 3D scene and the
 panes (viser JPEG-encodes on this thread, never on the physics thread). While the bench holds
 (`PhysicsThread.held`: the 3D view shows an episode or a replay) it renders nothing new: the
 state it would render has not changed since its last frame.
@@ -13,8 +14,9 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -58,15 +60,17 @@ class SensorThread(threading.Thread):
         consumers: list[LiveConsumer],
         *,
         pane_hz: float = PANE_HZ,
+        rig_factory: Callable[[World], Any] = SensorRig,
     ):
         super().__init__(name="sensors", daemon=True)
+        self.rig_factory = rig_factory  # the simulator's views, or a bench's cameras
         self.state, self.physics, self.recording = state, physics, recording
         self.consumers = consumers
         self.period_s = 1.0 / pane_hz
         self.frames_rendered = 0
 
     def run(self) -> None:
-        rig: SensorRig | None = None
+        rig: Any = None  # a SensorRig, or anything with its render / cameras / close
         generation, target_version, k, shown = -1, -1, 0, -1
         t_fps, n_fps, fps = time.perf_counter(), 0, 0.0
         while not self.state.stop.is_set():
@@ -77,7 +81,7 @@ class SensorThread(threading.Thread):
             if gen != generation:
                 if rig is not None:
                     rig.close()
-                rig = SensorRig(world)
+                rig = self.rig_factory(world)
                 cameras = rig.cameras()
                 with self.state.lock:
                     if ph.generation == gen:

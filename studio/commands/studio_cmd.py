@@ -26,6 +26,12 @@ def register(sub: Any) -> None:
     p.add_argument("--scenario", default="hot_cold")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--data", default="data", help="data directory (episodes, replays, runs)")
+    p.add_argument(
+        "--bench",
+        default=None,
+        help="bench description file (TOML, docs/hardware.md): real or synthetic cameras in "
+        "place of the simulator's (default: all simulated)",
+    )
     p.set_defaults(func=run)
 
 
@@ -49,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
     from studio.sim.scene import WorldConfig
 
     scenario_class(args.scenario)
+    bench = None
+    if args.bench is not None:
+        from studio.hardware.bench import load
+
+        bench = load(args.bench)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.host not in LOCAL_HOSTS:
         print(
@@ -63,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         config=WorldConfig(args.scenario, seed=args.seed),
         data_dir=args.data,
         pane_port=args.pane_port,
+        bench=bench,
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "

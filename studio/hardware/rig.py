@@ -9,24 +9,10 @@ before the episode began is dropped rather than written at a negative time.
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from recorder import Recorder, topics
 from studio.hardware import tc001
 from studio.hardware.realsense import RealSenseCamera, RgbdFrame
 from studio.sim.sensors import turbo
-
-# The TC001's field of view by its data sheet (56 x 42 deg): a nominal pinhole until the camera
-# is calibrated (the device reports no intrinsics).
-TC001_FOV_DEG = (56.0, 42.0)
-
-
-def tc001_nominal_K() -> np.ndarray:
-    fx = (tc001.WIDTH / 2) / math.tan(math.radians(TC001_FOV_DEG[0] / 2))
-    fy = (tc001.HEIGHT / 2) / math.tan(math.radians(TC001_FOV_DEG[1] / 2))
-    return np.array([[fx, 0.0, tc001.WIDTH / 2], [0.0, fy, tc001.HEIGHT / 2], [0.0, 0.0, 1.0]])
 
 
 def record_calibrations(
@@ -36,7 +22,7 @@ def record_calibrations(
     if rgbd is not None:
         recorder.add_calibration(t_ns, topics.FRAME_RGBD, rgbd.K, rgbd.width, rgbd.height)
     if thermal:
-        K = tc001_nominal_K()
+        K = tc001.nominal_K()
         recorder.add_calibration(t_ns, topics.FRAME_THERMAL, K, tc001.WIDTH, tc001.HEIGHT)
 
 

@@ -17,6 +17,7 @@ camera's (+-2 K or 2 % by its data sheet), not this decoder's.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -31,6 +32,9 @@ logger = logging.getLogger(__name__)
 WIDTH, HEIGHT = 256, 192  # the sensor's pixels; the raw frame is twice as tall
 RAW_SHAPE = (2 * HEIGHT, WIDTH, 2)
 UNITS_PER_K = 64.0
+# The field of view by the data sheet (56 x 42 deg): a nominal pinhole until the camera is
+# calibrated (the device reports no intrinsics).
+FOV_DEG = (56.0, 42.0)
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,13 @@ def encode(temperature_c: np.ndarray, picture_yuyv: np.ndarray | None = None) ->
     raw[HEIGHT:, :, 0] = counts & 0xFF
     raw[HEIGHT:, :, 1] = counts >> 8
     return raw
+
+
+def nominal_K() -> np.ndarray:
+    """(3, 3) [px] of the native 256 x 192 frame from the data sheet's field of view."""
+    fx = (WIDTH / 2) / math.tan(math.radians(FOV_DEG[0] / 2))
+    fy = (HEIGHT / 2) / math.tan(math.radians(FOV_DEG[1] / 2))
+    return np.array([[fx, 0.0, (WIDTH - 1) / 2], [0.0, fy, (HEIGHT - 1) / 2], [0.0, 0.0, 1.0]])
 
 
 def iron(temperature_c: np.ndarray, lo_c: float | None = None, hi_c: float | None = None):

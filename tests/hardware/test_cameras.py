@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pyrealsense2 as rs
 import pytest
 
 from recorder import Recorder, topics
@@ -19,62 +18,9 @@ from recorder.reader import EpisodeReader
 from recorder.synthetic import example_meta
 from studio.hardware import HardwareError, rig, tc001
 from studio.hardware.realsense import RealSenseCamera
+from studio.hardware.synthetic import SyntheticRealSense
 
 W, H, FPS = 64, 48, 30
-
-
-class SoftwareRealSense:
-    """A RealSense in code: depth (z16, 1 mm units) and colour (rgb8) sensors with the same
-    pinhole and identity extrinsics, fed frames stamped on the host clock."""
-
-    def __init__(self) -> None:
-        self.device = rs.software_device()
-        self.depth, self.color = self.device.add_sensor("Depth"), self.device.add_sensor("Color")
-        intr = rs.intrinsics()
-        intr.width, intr.height, intr.ppx, intr.ppy, intr.fx, intr.fy = W, H, 31.5, 23.5, 60.0, 60.0
-        intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
-        self.intrinsics = intr
-        self.depth_profile = self.depth.add_video_stream(
-            self._stream(rs.stream.depth, 0, 2, rs.format.z16)
-        )
-        self.color_profile = self.color.add_video_stream(
-            self._stream(rs.stream.color, 1, 3, rs.format.rgb8)
-        )
-        self.depth.add_read_only_option(rs.option.depth_units, 0.001)
-        self.device.create_matcher(rs.matchers.default)
-        e = rs.extrinsics()
-        e.rotation, e.translation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], [0.0, 0.0, 0.0]
-        self.depth_profile.register_extrinsics_to(self.color_profile, e)
-        self._keep: list[np.ndarray] = []  # the SDK reads the pixels after on_video_frame returns
-
-    def _stream(self, kind, uid: int, bpp: int, fmt):
-        v = rs.video_stream()
-        v.type, v.index, v.uid, v.width, v.height, v.fps, v.bpp, v.fmt = (
-            kind,
-            0,
-            uid,
-            W,
-            H,
-            FPS,
-            bpp,
-            fmt,
-        )
-        v.intrinsics = self.intrinsics
-        return v
-
-    def push(self, i: int, t_ms: float, depth_mm: np.ndarray, rgb: np.ndarray) -> None:
-        for sensor, profile, pixels, bpp in (
-            (self.depth, self.depth_profile, depth_mm.astype(np.uint16), 2),
-            (self.color, self.color_profile, rgb.astype(np.uint8), 3),
-        ):
-            f = rs.software_video_frame()
-            self._keep.append(np.ascontiguousarray(pixels))
-            f.pixels, f.bpp, f.stride = self._keep[-1], bpp, bpp * W
-            f.timestamp, f.domain, f.frame_number = t_ms, rs.timestamp_domain.system_time, i
-            f.profile = profile.as_video_stream_profile()
-            if bpp == 2:
-                f.depth_units = 0.001
-            sensor.on_video_frame(f)
 
 
 def _scene(i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -85,9 +31,9 @@ def _scene(i: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_realsense_frames_come_through_the_sdk_aligned_and_on_the_host_clock(tmp_path: Path):
-    sw = SoftwareRealSense()
+    sw = SyntheticRealSense(W, H, FPS)  # a pyrealsense2.software_device, fed here by hand
     cam = RealSenseCamera(sw.device, width=W, height=H, fps=FPS, timeout_s=2.0)
-    np.testing.assert_allclose(cam.K, [[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
+    np.testing.assert_allclose(cam.K, [[57.6, 0, 31.5], [0, 57.6, 23.5], [0, 0, 1]], rtol=1e-6)
     t0_ms = time.time() * 1000.0
     stamps = [t0_ms + 1000.0 / FPS * i for i in range(12)]
 
