@@ -46,6 +46,7 @@ class PhysicsThread(threading.Thread):
         self.cameras: Mapping[str, CameraModel] | None = None  # set by the sensor thread
         self._record_pending: str | None = None
         self._operator = "browser"
+        self._filter_on = False  # kept across scenario changes
         self._rates = (time.perf_counter(), 0, 0)
         self.held = threading.Event()  # set while the bench holds (read by the sensor thread)
 
@@ -61,6 +62,7 @@ class PhysicsThread(threading.Thread):
                 self.state.notify("Scenario not changed", str(exc))
             else:
                 self.world, self.session = world, TeleopSession(world)
+                self.session.set_filter(self._filter_on)
                 self.generation += 1
                 self.cameras = None
                 self.state.master_target_version += 1
@@ -82,6 +84,9 @@ class PhysicsThread(threading.Thread):
             self.state.master_target_version += 1  # puts the gizmo back on the held target
         if req.gripper_closed is not None:
             s.master.gripper_closed = req.gripper_closed
+        if req.safety_filter is not None:
+            self._filter_on = req.safety_filter
+            s.set_filter(req.safety_filter)
         if req.record is not None:
             self._record_pending, self._operator = req.record, req.operator
 
@@ -199,6 +204,10 @@ class PhysicsThread(threading.Thread):
             lighting=w.config.lighting,
             gripper_closed=self.session.master.gripper_closed,
             task_done=w.success(),
+            safety_filter=self.session.follower is not None,
+            filter_interventions=(
+                0 if self.session.follower is None else self.session.follower.interventions
+            ),
             generation=self.generation,
             held=held,
         )

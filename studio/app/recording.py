@@ -70,6 +70,10 @@ class OffsetSink:
         t = self._t(t_ns)
         return t >= 0 and self.recorder.add_action(t, action)
 
+    def add_safety_filter(self, t_ns: int, **record: Any) -> bool:  # TeleopSink's keywords
+        t = self._t(t_ns)
+        return t >= 0 and self.recorder.add_safety_filter(t, **record)
+
 
 class LiveRecording:
     """One recorder for the studio's episodes folder; at most one episode open at a time."""

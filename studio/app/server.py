@@ -169,8 +169,11 @@ class StudioServer:
         if s.held:
             rec += f" · bench held while the 3D view shows the {self.view.value} (pick live)"
         task = "**task done ✓**" if s.task_done else "task: not yet"
+        guard = (
+            f" · filter on: {s.filter_interventions} readings changed" if s.safety_filter else ""
+        )
         return (
-            f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}* · {task}  \n"
+            f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}* · {task}{guard}  \n"
             f"sim t {s.sim_time_s:7.2f} s · RTF {s.rtf:4.2f} · master {s.master_hz:4.0f} Hz · "
             f"slave {s.slave_hz:5.0f} Hz · panes {s.pane_fps:4.1f} fps · recording: {rec}"
         )

@@ -36,6 +36,7 @@ class Requests:
     joints_rad: np.ndarray | None = None  # (7,) master joints set directly
     jog_world_m: np.ndarray | None = None  # (3,) keyboard jog of the master target, world [m]
     gripper_closed: bool | None = None
+    safety_filter: bool | None = None  # the CBF-QP filter between master and slave on / off
     record: str | None = None  # "start", "stop" or "discard"
     operator: str = "browser"
 
@@ -57,6 +58,8 @@ class Status:
     lighting: str = "normal"
     gripper_closed: bool = False
     task_done: bool = False  # the scenario's own success predicate holds now
+    safety_filter: bool = False  # the CBF-QP filter is between master and slave
+    filter_interventions: int = 0  # master readings it changed since it was switched on
     generation: int = 0
     held: bool = False  # the bench holds its clock while the 3D view shows something else
 
@@ -98,6 +101,10 @@ class StudioState:
     def request_gripper(self, closed: bool) -> None:
         with self.lock:
             self.requests.gripper_closed = bool(closed)
+
+    def request_safety_filter(self, on: bool) -> None:
+        with self.lock:
+            self.requests.safety_filter = bool(on)
 
     def request_record(self, what: str, *, operator: str = "browser") -> None:
         if what not in ("start", "stop", "discard"):

@@ -19,7 +19,7 @@ import viser
 import viser.transforms as vtf
 
 from studio.app.assets import legend_html
-from studio.app.control import Control, set_value
+from studio.app.control import Control, Shared, set_value
 from studio.app.fields import CheckedNumber
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import clean_text
@@ -97,6 +97,12 @@ class TeleopTab:
                 hi=JOG_STEP_MM[1],
                 notify=self._notify_client,
             )
+            self.safety = gui.add_checkbox(
+                "Safety filter (CBF)",
+                initial_value=False,
+                hint="the slave follows the master's tool through the CBF-QP filter: it stops "
+                "at every obstacle while the master goes on; recorded on /safety/filter",
+            )
         with gui.add_folder("Master joints", expand_by_default=False):
             self.joints = [
                 gui.add_slider(f"J{i + 1} [rad]", min=-2.9, max=2.9, step=0.01, initial_value=0.0)
@@ -165,6 +171,11 @@ class TeleopTab:
             T_world = _T(self.gizmo.wxyz, self.gizmo.position)
             T_world[:3, :3] = T_world[:3, :3] @ self._R_world_target_ref
             self.state.request_target(np.linalg.inv(T_WORLD_MASTER_BASE) @ T_world)
+
+        # only the client in control switches the filter; a watcher's click is put back
+        self._safety = Shared(
+            self.safety, self.control, lambda e: self.state.request_safety_filter(self.safety.value)
+        )
 
         def toggle_gripper(e: Any) -> None:
             if allowed(e):

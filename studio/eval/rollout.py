@@ -31,7 +31,7 @@ import numpy as np
 from policy.safety.result import FilterResult
 from recorder import Recorder
 from studio.sim.clearance import VIOLATION_TOLERANCE_M, Clearance, Depth
-from studio.sim.guard import scenario_filter
+from studio.sim.guard import EXECUTION_MARGIN_M, scenario_filter
 from studio.sim.robot_frames import tf_frames
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import Frames, SensorRig
@@ -40,7 +40,6 @@ from studio.teleop.rates import POLICY_EVERY, STEP_NS, camera_due
 from studio.teleop.sink import offer_episode_start, offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
-EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.01}
 CHECK_EVERY_STEPS = 10
 TIME_LIMIT_S = {"hot_cold": 12.0, "buried": 12.0, "mirror": 4.0}
 

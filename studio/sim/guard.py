@@ -8,6 +8,10 @@ from policy.safety.config import FilterConfig
 from policy.safety.filter import SafetyFilter
 from studio.sim.scene import World
 
+# In physics the impedance-controlled slave lags its set points by up to ~1 cm when the filter
+# stops a fast motion (docs/safety.md), so closed-loop execution keeps that much margin.
+EXECUTION_MARGIN_M = {"hot_cold": 0.01, "buried": 0.01, "mirror": 0.01}
+
 
 def scenario_filter(world: World, *, margin_m: float = 0.0, **kw: Any) -> SafetyFilter:
     """The filter on `world`'s layout: every obstacle of the scene (the scenario's

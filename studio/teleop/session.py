@@ -4,6 +4,8 @@ Per physics step (1 ms of simulated time, the clock):
   every 2 ms  the master follower solves one IK step       -> sink.add_master_joints (500 Hz)
   every 1 ms  the bridge emits a slave command              -> sink.add_slave_command (1 kHz)
               physics steps; the slave's state is read      -> sink.add_slave_state   (1 kHz)
+  (filter on) each master reading passes the CBF-QP filter first (`safe_follow`) and the slave
+              follows the safe reference                    -> sink.add_safety_filter (10 Hz)
   at 30 Hz    the three views are rendered (if a rig)        -> sink.add_camera_frames
               (with a `RenderThread` one camera period later, still stamped with their own t)
   at 10 Hz    the previous action label is completed        -> sink.add_action
@@ -30,6 +32,7 @@ from studio.teleop.actions import ee_delta_action
 from studio.teleop.bridge import MasterSlaveBridge
 from studio.teleop.master import MasterFollower
 from studio.teleop.rates import MASTER_EVERY, POLICY_EVERY, STEP_NS, camera_due
+from studio.teleop.safe_follow import SafeFollower
 from studio.teleop.sink import TeleopSink, offer_frames, offer_slave_state
 
 log = logging.getLogger(__name__)
@@ -56,6 +59,16 @@ class TeleopSession:
         self._label_gripper = False
         self._frame_index = 0
         self.counts = {"master": 0, "command": 0, "state": 0, "frames": 0, "actions": 0}
+        self.follower: SafeFollower | None = None  # the safety filter between master and slave
+
+    def set_filter(self, on: bool) -> None:
+        """Put the CBF-QP filter between master and slave (from the slave's current reference)
+        or take it out (the slave then follows the master's joints again, at its velocity
+        limits)."""
+        if on and self.follower is None:
+            self.follower = SafeFollower(self.world, self.bridge.q_cmd)
+        elif not on:
+            self.follower = None
 
     @property
     def t_ns(self) -> int:
@@ -73,12 +86,15 @@ class TeleopSession:
         if self.step_index % MASTER_EVERY == 0:
             q_master = self.master.step()
             world.set_master(q_master, grip)
-            self.bridge.push_reading(q_master)
+            f = self.follower
+            self.bridge.push_reading(q_master if f is None else f.command(q_master))
             self.counts["master"] += 1
             if sink is not None:
                 sink.add_master_joints(t_ns, q_master, float(grip))
         if self.step_index % POLICY_EVERY == 0:
             self._label_action(t_ns)
+            if self.follower is not None:
+                self.follower.end_period(sink if self.step_index > 0 else None, t_ns)
         if self.sensors is not None and camera_due(self.step_index):
             self._render(t_ns)
         q_cmd = self.bridge.next_command()
@@ -87,6 +103,8 @@ class TeleopSession:
         if sink is not None:
             sink.add_slave_command(t_ns, q_cmd, float(grip))
         world.step(1)
+        if self.follower is not None:
+            self.follower.after_physics_step()
         self.step_index += 1
         self.counts["state"] += 1
         if sink is not None:  # measured after the step: on the 1 kHz grid at t = (i + 1) ms

@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -51,6 +51,20 @@ class TeleopSink(Protocol):
     ) -> bool: ...
 
     def add_action(self, t_ns: int, action: npt.ArrayLike) -> bool: ...
+
+    def add_safety_filter(
+        self,
+        t_ns: int,
+        *,
+        dq_nominal: npt.ArrayLike,
+        dq_safe: npt.ArrayLike,
+        intervened: bool,
+        intervention: float,
+        active_constraints: Sequence[str] = ...,
+        violation_steps: int | None = ...,
+        penetration_m: float = ...,
+        touched: Sequence[str] = ...,
+    ) -> bool: ...
 
 
 def offer_slave_state(sink: TeleopSink, t_ns: int, world: World) -> None:

@@ -211,6 +211,54 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     np.testing.assert_allclose(moved, [0.0, 0.02, 0.02], atol=0.005)
 
 
+def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
+    page: object, data: Path
+) -> None:
+    """Tick the filter, record, jog the master 10 cm forward through Scenario III's wall (5 cm
+    behind the tool): the slave stops short, by the recorded joints' forward kinematics
+    (pinocchio's, not the filter's), and /safety/filter has the interventions and MuJoCo's count
+    of steps inside (none)."""
+    import pinocchio as pin
+
+    from policy.safety.panda import panda_urdf_path
+
+    tab(page, "Teleop")
+    page.get_by_label("Safety filter (CBF)").check()  # type: ignore[attr-defined]
+    wait_text(page, "filter on")
+    page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
+    wait_text(page, "REC")
+    time.sleep(0.5)
+    for _ in range(10):
+        page.keyboard.press("I")  # type: ignore[attr-defined]
+        time.sleep(0.2)
+    time.sleep(2.5)
+    page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
+    wait_text(page, "Episode saved")
+    page.get_by_label("Safety filter (CBF)").uncheck()  # type: ignore[attr-defined]
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
+    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+        master = list(ep.iter_topic("/master/joint_states"))
+        slave = list(ep.iter_topic("/slave/joint_states"))
+        records = list(ep.iter_topic("/safety/filter"))
+    model = pin.buildModelFromUrdf(str(panda_urdf_path()))
+    flange, fk = model.getFrameId("panda_link8"), model.createData()
+
+    def x(q: np.ndarray) -> float:
+        full = np.zeros(model.nq)
+        full[:7] = q
+        pin.framesForwardKinematics(model, fk, full)
+        return float(fk.oMf[flange].translation[0])
+
+    master_dx = x(master[-1].position) - x(master[0].position)
+    slave_dx = x(slave[-1].position) - x(slave[0].position)
+    assert master_dx == pytest.approx(0.10, abs=0.01)
+    assert slave_dx < 0.06, f"the slave went {slave_dx:.3f} m; the wall is 0.05 m behind the tool"
+    assert any(r.intervened for r in records)
+    assert all(r.violation_steps == 0 for r in records) and len(records) > 20
+
+
 def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
     page: object, data: Path
 ) -> None:
