@@ -47,25 +47,28 @@ def _tracking_and_ik(seed: int) -> tuple[float, float]:
     return float(np.median(ik) * 1e3), float(np.sqrt(np.mean(np.square(err))))
 
 
-def _rtf_batch(threaded: bool) -> float:
-    """Real-time factor of one scripted hot/cold episode with the views at camera rate."""
+def _rtf_batch(threaded: bool, filtered: bool = False) -> tuple[float, bool]:
+    """(real-time factor, success) of one scripted hot/cold episode with the views at camera
+    rate; `filtered`: with the safety filter between master and slave."""
     world = World(WorldConfig("hot_cold", seed=1, variant="opaque"))
     rig = RenderThread(world) if threaded else SensorRig(world)
     try:
         session = TeleopSession(world, sensors=rig)
+        session.set_filter(filtered)
         expert = expert_for(world, seed=1)
         t0 = time.perf_counter()
-        expert.drive(session)
+        success = expert.drive(session)
         session.finish()
-        return (session.step_index / 1000) / (time.perf_counter() - t0)
+        return (session.step_index / 1000) / (time.perf_counter() - t0), bool(success)
     finally:
         rig.close()
 
 
 def bench_teleop(*, quick: bool = False) -> dict[str, Any]:
     ik_ms, rmse = _tracking_and_ik(0)
-    rtf_inline = _rtf_batch(threaded=False)
-    rtf = _rtf_batch(threaded=True)
+    rtf_inline, _ = _rtf_batch(threaded=False)
+    rtf, _ = _rtf_batch(threaded=True)
+    rtf_filter, filter_success = _rtf_batch(threaded=True, filtered=True)
     n = 3 if quick else 20
     success: dict[str, float] = {}
     for scenario in EXPERTS:
@@ -82,6 +85,10 @@ def bench_teleop(*, quick: bool = False) -> dict[str, Any]:
         "tracking_rmse_rad": round(rmse, 5),
         "rtf_batch": round(rtf, 2),
         "rtf_batch_inline": round(rtf_inline, 2),
+        # the same episode with the safety filter between master and slave, and whether the
+        # expert still succeeded through it
+        "rtf_batch_filter": round(rtf_filter, 2),
+        "filter_episode_success": filter_success,
         "scripted_success": success,
         "episodes_per_case": n,
         "rates_hz": {"master": 500, "slave_commands": 1000, "cameras": 30, "policy": 10},
