@@ -20,9 +20,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from policy.safety.filter import SafetyFilter
 from studio.app.recording import LiveRecording
 from studio.app.state import Requests, StudioState
 from studio.errors import StudioError
+from studio.sim.guard import scenario_filter
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import CameraModel
 from studio.teleop.errors import TeleopError
@@ -47,6 +49,7 @@ class PhysicsThread(threading.Thread):
         self._record_pending: str | None = None
         self._operator = "browser"
         self._filter_on = False  # kept across scenario changes
+        self._distance: tuple[int, SafetyFilter] | None = None  # (generation, its filter)
         self._rates = (time.perf_counter(), 0, 0)
         self.held = threading.Event()  # set while the bench holds (read by the sensor thread)
 
@@ -191,6 +194,7 @@ class PhysicsThread(threading.Thread):
             else "idle"
         )
         w = self.world
+        nearest_m, pair = self._nearest_obstacle()
         self.state.update_status(
             sim_time_s=self.session.t_ns / 1e9,
             rtf=slave_hz / 1000.0,
@@ -208,9 +212,21 @@ class PhysicsThread(threading.Thread):
             filter_interventions=(
                 0 if self.session.follower is None else self.session.follower.interventions
             ),
+            nearest_obstacle_m=nearest_m,
+            nearest_pair=pair,
             generation=self.generation,
             held=held,
         )
+
+    def _nearest_obstacle(self) -> tuple[float, str]:
+        """The slave's distance to its nearest obstacle [m] and that pair, by the safety
+        filter's model of this world (exact distances on the robot's collision meshes)."""
+        if self._distance is None or self._distance[0] != self.generation:
+            self._distance = (self.generation, scenario_filter(self.world))
+        f = self._distance[1]
+        h = f.barrier_values(self.world.slave_q())
+        i, k = np.unravel_index(int(np.argmin(h)), h.shape)
+        return float(h[i, k]), f"{f.part_names[i]} / {f.primitives[k].name}"
 
     def T_world_master_base(self) -> np.ndarray:
         """(lock held) the master's base in the world frame."""

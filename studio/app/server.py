@@ -172,6 +172,8 @@ class StudioServer:
         guard = (
             f" · filter on: {s.filter_interventions} readings changed" if s.safety_filter else ""
         )
+        if s.nearest_pair:
+            guard += f" · nearest obstacle {s.nearest_obstacle_m * 100:.1f} cm ({s.nearest_pair})"
         return (
             f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}* · {task}{guard}  \n"
             f"sim t {s.sim_time_s:7.2f} s · RTF {s.rtf:4.2f} · master {s.master_hz:4.0f} Hz · "

@@ -60,6 +60,9 @@ class Status:
     task_done: bool = False  # the scenario's own success predicate holds now
     safety_filter: bool = False  # the CBF-QP filter is between master and slave
     filter_interventions: int = 0  # master readings it changed since it was switched on
+    # the slave's nearest obstacle by the filter's model (its collision meshes, exact) [m]
+    nearest_obstacle_m: float = float("inf")
+    nearest_pair: str = ""  # "robot part / obstacle"
     generation: int = 0
     held: bool = False  # the bench holds its clock while the 3D view shows something else
 

@@ -89,3 +89,28 @@ def test_a_recording_keeps_the_bench_running_when_hidden(bench, tmp_path: Path) 
     m = rows[0].messages
     assert m["/slave/joint_commands"] == 2 * m["/master/joint_states"]
     assert m["/slave/joint_commands"] > 100  # the steps taken while hidden were recorded
+
+
+def test_the_status_gives_the_nearest_obstacle_as_mujoco_measures_it(bench) -> None:
+    """The status bar's distance (the filter's model) against MuJoCo's `mj_geomDistance` over
+    the slave's collision geoms and the scene's obstacles, and the virtual wall as a plane."""
+    import mujoco
+
+    from studio.sim.clearance import Clearance
+
+    state, ph, _ = bench
+    until(lambda: state.get_status().nearest_pair != "")
+    with state.lock:
+        world = ph.world
+        m, d = world.model, world.data
+        c = Clearance(world)
+        nearest = min(
+            mujoco.mj_geomDistance(m, d, int(a), int(b), 0.5, None)
+            for a in c.slave_geoms
+            for b in c.obstacle_of
+        )
+        if c.planes:
+            nearest = min(nearest, -c.at_configuration(d, world.slave_q()).depth_m)
+    status = state.get_status()
+    assert status.nearest_obstacle_m == pytest.approx(nearest, abs=2e-3)
+    assert "wall_behind_ee" in status.nearest_pair  # Scenario III at home: the wall, 4 cm
