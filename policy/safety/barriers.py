@@ -4,7 +4,7 @@ Two models behind one interface (`SafetyFilter` uses either):
 
 - `MeshBarriers` (the default): one pair per (collision part, obstacle), h = the exact distance
   between the robot's own collision geometry (`collision`) and the obstacle, minus the margin
-  (`gjk`; coal's EPA for the depth of a pair already in contact). The guarantee is on the
+  (`gjk`, `pairs`; coal's EPA for the depth of a pair already in contact). The guarantee is on the
   geometry the robot has.
 - `SphereBarriers`: one pair per (collision sphere, obstacle), the paper's sphere model
   (`spheres`). Kept for comparison (`safenight bench filter`); its guarantee is on the spheres
@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from policy.safety import gjk, kernels
+from policy.safety import kernels, mesh_step, pairs
 from policy.safety.collision import BOX, CONVEX, CYLINDER, PackedParts, pack, robot_parts
 from policy.safety.distance import Environment
 from policy.safety.errors import SafetyConfigError
@@ -56,7 +56,7 @@ class SphereBarriers:
         return len(self.names)
 
     def front(self, q: np.ndarray, u: np.ndarray, params: np.ndarray) -> Front:
-        """`Front` at q for the command u (params: see `gjk.front`)."""
+        """`Front` at q for the command u (params: see `mesh_step.front`)."""
         lam, margin, step = params[0], params[1], params[3]
         state = self.robot.evaluate(q)
         J = state.J_tcp
@@ -105,16 +105,17 @@ class MeshBarriers:
         # vector of its pair (the answer is the same, in fewer iterations).
         n = len(self.names) * len(env)
         self._guess = np.zeros((n, 3))
-        # The front's and the check's outputs, overwritten by each call (`gjk.front`).
-        self._mats, self._vecs = np.zeros((gjk.MATS_ROWS, 7)), np.zeros((gjk.VECS_ROWS, 7))
+        # The front's and the check's outputs, overwritten by each call (`mesh_step.front`).
+        ms = mesh_step
+        self._mats, self._vecs = np.zeros((ms.MATS_ROWS, 7)), np.zeros((ms.VECS_ROWS, 7))
         self._h, self._pts, self._nrm = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
         self._status = np.zeros(n, dtype=np.int64)
         self._h_end, self._h_mid = np.zeros(n), np.zeros(n)
         m, v = self._mats, self._vecs
         self._views = (
-            m[gjk.MATS_J : gjk.MATS_JV0], m[gjk.MATS_H : gjk.MATS_ROWS], v[gjk.VECS_G],
-            v[gjk.VECS_DQ_NOM], v[gjk.VECS_LB], v[gjk.VECS_UB],
-            m[gjk.MATS_JV0 : gjk.MATS_JW], m[gjk.MATS_JW : gjk.MATS_H],
+            m[ms.MATS_J : ms.MATS_JV0], m[ms.MATS_H : ms.MATS_ROWS], v[ms.VECS_G],
+            v[ms.VECS_DQ_NOM], v[ms.VECS_LB], v[ms.VECS_UB],
+            m[ms.MATS_JV0 : ms.MATS_JW], m[ms.MATS_JW : ms.MATS_H],
         )  # fmt: skip
 
     def _levers(self) -> np.ndarray:
@@ -134,31 +135,31 @@ class MeshBarriers:
 
     def _eval(self, q: np.ndarray, margin: float, activation: float):
         p, env = self.packed, self.env
-        h, pts, nrm, status = gjk.barriers_at_q(
+        h, pts, nrm, status = pairs.barriers_at_q(
             q, self._X, p.pf, p.pi, p.verts, env.kind, env.geom, margin, activation
         )
-        if status.max(initial=0) == gjk.TOUCHING:
-            self._touching(gjk.joint_placements(q, self._X), status, margin, h, pts, nrm)
+        if status.max(initial=0) == pairs.TOUCHING:
+            self._touching(pairs.joint_placements(q, self._X), status, margin, h, pts, nrm)
         return h, pts, nrm
 
     def _touching(self, T, status, margin, h, pts, nrm) -> None:
         """Pairs GJK found in contact: depth, witness and normal from coal's EPA (in place)."""
-        for f in np.flatnonzero(status == gjk.TOUCHING):
+        for f in np.flatnonzero(status == pairs.TOUCHING):
             i, k = divmod(int(f), len(self.env))
             d, pa, n = self._penetration(T, i, k)
             h[f], pts[f], nrm[f] = d - margin, pa, n
 
     def front(self, q: np.ndarray, u: np.ndarray, params: np.ndarray) -> Front:
-        """`Front` at q for the command u, in one compiled call (`gjk.front`). Its arrays are
+        """`Front` at q for the command u, in one compiled call (`mesh_step.front`). Its arrays are
         this object's buffers: valid until the next call (copy what must outlive it)."""
         p, env = self.packed, self.env
         h, pts, nrm, status = self._h, self._pts, self._nrm, self._status
-        ok, touching = gjk.front(
+        ok, touching = mesh_step.front(
             q, u, self._X, self._T_j7_tcp, p.pf, p.pi, p.verts, env.kind, env.geom, params,
             self._guess, self._mats, self._vecs, h, pts, nrm, status,
         )  # fmt: skip
         if touching:
-            T = gjk.joint_placements(q, self._X)
+            T = pairs.joint_placements(q, self._X)
             self._touching(T, status, params[1], h, pts, nrm)
         J, H, g, dq_nom, lb, ub, Jv0, Jw = self._views
         return Front(J, H, g, dq_nom if ok else None, lb, ub, h, Jv0, Jw, (pts, nrm))
@@ -166,7 +167,7 @@ class MeshBarriers:
     def rows(self, front: Front, active: np.ndarray) -> np.ndarray:
         pts, nrm = front.aux
         pi = self.packed.pi
-        return gjk.witness_rows(pts, nrm, active, len(self.env), pi, front.Jv0, front.Jw)
+        return pairs.witness_rows(pts, nrm, active, len(self.env), pi, front.Jv0, front.Jw)
 
     def check(
         self,
@@ -177,12 +178,12 @@ class MeshBarriers:
         mid_tol: float,
         normals: np.ndarray,
     ) -> tuple[int, np.ndarray, np.ndarray]:
-        """(pairs breaking invariance, h at q + dq, h at q + dq / 2) (`gjk.check_step`);
+        """(pairs breaking invariance, h at q + dq, h at q + dq / 2) (`mesh_step.check_step`);
         `normals`: the pairs' normals at q (`Front.aux`); a pair in contact at the end or the
         midpoint has its separating-axis bound along it as its h (a lower bound)."""
         p, env = self.packed, self.env
         h_end, h_mid = self._h_end, self._h_mid
-        bad, touching = gjk.check_step(
+        bad, touching = mesh_step.check_step(
             q, dq, h, self.lever_bound_m, self._X, p.pf, p.pi, p.verts, env.kind, env.geom,
             margin, mid_tol, normals, self._guess, h_end, h_mid,
         )  # fmt: skip

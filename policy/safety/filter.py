@@ -118,7 +118,7 @@ class SafetyFilter:
         self._lever_max = self._lever.max(axis=1)
         cfg = self.config
         head = [cfg.damping, cfg.margin_m, cfg.activation_distance_m, cfg.max_joint_step_rad]
-        self._params = np.array([*head, *self._q_min, *self._q_max])  # `gjk.front`
+        self._params = np.array([*head, *self._q_min, *self._q_max])  # `mesh_step.front`
         self._n_prims = len(env)
         self._max_rows = 2 * self.config.max_constraints
         self._max_t2 = self.config.max_translation_m**2 * (1.0 + _SIZE_ROUNDING)
@@ -293,7 +293,7 @@ class SafetyFilter:
         `proof` = (active, A, lower) of the QP just solved that it holds. Mesh: the same at
         q + dq and, within `midpoint_tolerance_m`, at the midpoint q + dq / 2 (the joint-space
         segment an interpolating controller follows bows out between its ends); skipped when
-        no part can reach an obstacle (`gjk.far_proof`). `aux`: the step's `Front.aux`."""
+        no part can reach an obstacle (`pairs.far_proof`). `aux`: the step's `Front.aux`."""
         if A is None or active is None:
             A, active = _NO_ROWS, _NO_PAIRS
         m, tol = self.config.margin_m, self.config.midpoint_tolerance_m

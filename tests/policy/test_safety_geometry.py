@@ -294,7 +294,7 @@ def test_warm_starts_and_early_outs_keep_gjks_answer():
     """GJK started from the last step's closest-point vectors (a walk through configurations)
     gives the cold start's distance, and a pair it leaves out as beyond activation has a lower
     bound at or above activation and at or below the exact distance."""
-    from policy.safety import gjk
+    from policy.safety import pairs
     from policy.safety.barriers import MeshBarriers
     from policy.safety.workcells import workcell
 
@@ -309,12 +309,12 @@ def test_warm_starts_and_early_outs_keep_gjks_answer():
     checked = far = 0
     for _ in range(300):
         q = np.clip(q + rng.normal(0.0, 0.03, 7), robot.q_min_rad, robot.q_max_rad)
-        T = gjk.joint_placements(q, mesh._X)
+        T = pairs.joint_placements(q, mesh._X)
         cold = mesh.at_q(q, 0.0)
         h, pts, nrm, status = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, int)
-        gjk._barriers(T, p.pf, p.pi, p.verts, env.kind, env.geom, 0.0, 0.08, h, pts, nrm,
+        pairs._barriers(T, p.pf, p.pi, p.verts, env.kind, env.geom, 0.0, 0.08, h, pts, nrm,
                       status, guess, none)  # fmt: skip
-        exact, out = status == gjk.EXACT, status == gjk.FAR  # (the walk may touch: coal's)
+        exact, out = status == pairs.EXACT, status == pairs.FAR  # (the walk may touch: coal's)
         np.testing.assert_allclose(h[exact], cold[exact], atol=2e-8)
         assert np.all(h[out] >= 0.08) and np.all(h[out] <= cold[out] + 1e-9)
         checked, far = checked + int(exact.sum()), far + int(out.sum())
