@@ -7,7 +7,7 @@ Both solve
 with n = 7 variables and m <= `max_rows` inequality rows. OSQP is set up once with a dense
 sparsity pattern of `max_rows` rows and updated in place each step (unused rows get infinite
 bounds), warm-started from its previous solution; DAQP takes the dense arrays directly. Which
-is faster is measured by `policy.safety.bench` (DAQP is the default: an active-set method on 7
+is faster is measured by `studio.bench.filter` (DAQP is the default: an active-set method on 7
 variables is exact and finishes in a few pivots).
 """
 

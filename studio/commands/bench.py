@@ -11,13 +11,13 @@ from studio.errors import StudioError
 
 # target -> "module:function"; each function takes the parsed args and returns a dict of figures.
 BENCHES: dict[str, str] = {
-    "sim": "studio.sim.bench:bench_sim",
-    "filter": "policy.safety.bench:bench_filter",
+    "sim": "studio.bench.sim:bench_sim",
+    "filter": "studio.bench.filter:bench_filter",
     "safety": "studio.eval.adversarial:bench_safety",
-    "teleop": "studio.teleop.bench:bench_teleop",
-    "record": "recorder.bench:bench_record",
-    "policy": "policy.bench:bench_policy",
-    "studio": "studio.app.bench:bench_studio",
+    "teleop": "studio.bench.teleop:bench_teleop",
+    "record": "studio.bench.record:bench_record",
+    "policy": "studio.bench.policy:bench_policy",
+    "studio": "studio.bench.studio:bench_studio",
 }
 
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studio.app.bench import ARGS as CHROMIUM_ARGS  # one set of launch flags
-from studio.app.bench import CHROMIUM
+from studio.bench.studio import ARGS as CHROMIUM_ARGS  # one set of launch flags
+from studio.bench.studio import CHROMIUM
 
 ARTIFACTS = Path(os.environ.get("STUDIO_TEST_ARTIFACTS", Path(__file__).parent / "artifacts"))
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from recorder import Dataset, EpisodeReader
-from studio.app.bench import COUNT_PANE_UPDATES, READ_COUNTS, pane_frames
+from studio.bench.studio import COUNT_PANE_UPDATES, READ_COUNTS, pane_frames
 
 from .conftest import Studio, pixels, screenshot
 

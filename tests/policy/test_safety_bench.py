@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from policy.safety.bench import bench_filter
+from studio.bench.filter import bench_filter
 
 
 def test_bench_filter_reports_step_times_for_the_filter_and_mink_side_by_side():

@@ -285,14 +285,29 @@ def test_unknown_names_list_the_choices():
         FilterConfig(gamma=0.0)
 
 
-def test_policy_safety_imports_no_torch_simulator_or_studio():
-    code = (
-        "import sys, policy.safety.filter, policy.safety.bench; "
-        "bad = [m for m in ('torch', 'mujoco', 'mink', 'studio') if m in sys.modules]; "
-        "print(bad); sys.exit(1 if bad else 0)"
-    )
+def test_policy_safety_runs_with_the_simulator_torch_and_the_studio_absent():
+    """Every module of policy.safety imports, and the filter steps, in a process where mujoco,
+    mink, torch, viser and the studio cannot be imported (as on a robot's controller)."""
+    code = """
+import importlib, pkgutil, sys
+BLOCKED = ("mujoco", "mink", "torch", "viser", "studio")
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"{name} is blocked")
+        return None
+sys.meta_path.insert(0, Block())
+import policy.safety
+for m in pkgutil.walk_packages(policy.safety.__path__, "policy.safety."):
+    importlib.import_module(m.name)
+from policy.safety.filter import SafetyFilter
+f = SafetyFilter.for_scenario("mirror", mirror_present=True)
+r = f.step(f.home_q, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+print(r.status.value)
+"""
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.strip() == "solved"
 
 
 def test_known_boundary_counterexample_slides_instead_of_stopping(filters):
