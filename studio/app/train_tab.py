@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import viser
 
+from policy.config import PRESETS as _PRESETS
+from policy.config import VARIANTS as _VARIANTS
 from recorder import Dataset
 from studio.app.control import Control, set_value
 from studio.app.fields import CheckedNumber, plain
@@ -20,7 +22,6 @@ from studio.app.jobs import Worker
 from studio.app.paths import DataDir
 from studio.app.state import StudioState
 from studio.app.training import TrainingRun, select_episodes
-from studio.commands.train import PRESETS, VARIANTS
 from studio.errors import StudioError
 from studio.sim.scenarios import REGISTRY
 
@@ -43,8 +44,8 @@ class TrainTab:
         gui = server.gui
         self.labels = gui.add_dropdown("Episodes", tuple(LABEL_CHOICES), initial_value="success")
         self.scenario = gui.add_dropdown("Scenario", (ANY, *sorted(REGISTRY)), initial_value=ANY)
-        self.variant = gui.add_dropdown("Variant", VARIANTS, initial_value="rgbtd")
-        self.preset = gui.add_dropdown("Preset", PRESETS, initial_value="cpu")
+        self.variant = gui.add_dropdown("Variant", tuple(_VARIANTS), initial_value="rgbtd")
+        self.preset = gui.add_dropdown("Preset", tuple(sorted(_PRESETS)), initial_value="cpu")
         # No min / max in the page: it would clamp a typed value silently; refused here instead.
         self.steps = CheckedNumber(
             gui.add_number("Steps", initial_value=300, step=1),

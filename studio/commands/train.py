@@ -13,8 +13,12 @@ import argparse
 import json
 from typing import Any
 
-VARIANTS = ("rgb", "rgbd", "rgbt", "rgbtd")  # mirrors policy.config.VARIANTS (no torch at parse)
-PRESETS = ("cpu", "paper", "tiny")
+from policy.config import PRESETS as _PRESETS
+from policy.config import VARIANTS as _VARIANTS
+
+# the names, from their one definition (policy.config imports no torch)
+VARIANTS = tuple(_VARIANTS)
+PRESETS = tuple(sorted(_PRESETS))
 
 
 # Model switches `--X/--no-X` (unset: the preset's value) and every ModelConfig field the CLI sets.
