@@ -19,7 +19,16 @@ import torch
 
 from policy.augment import DEFAULT_RGB_AUGMENT, RGBAugment, augment_rgb, resize_view
 from policy.backbones import PromptCache
-from policy.config import ACTION_DIM, DEPTH, OBS_IMAGE_SIZE, RGB, STATE_DIM, THERMAL, VIEW_KEYS
+from policy.config import (
+    ACTION_DIM,
+    DEPTH,
+    OBS_IMAGE_SIZE,
+    RGB,
+    STATE_DIM,
+    THERMAL,
+    VIEW_KEYS,
+    PolicyError,
+)
 
 
 @dataclass(frozen=True)
@@ -159,7 +168,7 @@ class SyntheticEpisodes:
         self, num_episodes: int = 8, steps: int = 24, *, horizon: int = 16, seed: int = 0
     ) -> None:
         if num_episodes < 1 or steps < 2 or horizon < 1:
-            raise ValueError(
+            raise PolicyError(
                 f"need num_episodes >= 1, steps >= 2, horizon >= 1; got "
                 f"{num_episodes}, {steps}, {horizon}"
             )
@@ -265,10 +274,12 @@ def open_source(
     if data == "synthetic" or data.startswith("synthetic:"):
         count = data.partition(":")[2] or "16"
         if not count.isdigit() or int(count) < 1:
-            raise ValueError(f"synthetic data takes an episode count, 'synthetic:16'; got {data!r}")
+            raise PolicyError(
+                f"synthetic data takes an episode count, 'synthetic:16'; got {data!r}"
+            )
         return SyntheticEpisodes(int(count), horizon=horizon, seed=seed)
     if not Path(data).is_dir():
-        raise ValueError(f"data {data!r} is neither a directory nor 'synthetic[:EPISODES]'")
+        raise PolicyError(f"data {data!r} is neither a directory nor 'synthetic[:EPISODES]'")
     from policy.data_mcap import McapEpisodes  # deferred: it imports the recorder (mcap)
 
     return McapEpisodes(data, horizon=horizon, image_size=image_size)

@@ -22,6 +22,8 @@ from collections.abc import Callable
 
 import torch
 
+from policy.config import PolicyError
+
 VelocityFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """`velocity(x_t: (B, horizon, D), t: (B,)) -> (B, horizon, D)`."""
 
@@ -71,7 +73,7 @@ def flow_matching_loss(
 def euler_sample(velocity: VelocityFn, noise: torch.Tensor, steps: int) -> torch.Tensor:
     """Integrate from `noise: (B, horizon, D)` at t = 0 to t = 1 in `steps` Euler steps."""
     if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps!r}")
+        raise PolicyError(f"steps must be >= 1, got {steps!r}")
     x, dt = noise, 1.0 / steps
     for k in range(steps):
         t = torch.full((x.shape[0],), k * dt, device=x.device)

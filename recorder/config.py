@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from recorder.errors import RecorderInputError
+
 IMAGE_FORMATS = ("jpeg", "png")
 RAW_FORMATS = ("uint16", "float32")
 BACKLOG_POLICIES = ("stop", "block")
@@ -42,37 +44,39 @@ class RecorderConfig:
 
     def __post_init__(self) -> None:
         if self.image_format not in IMAGE_FORMATS:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.image_format {self.image_format!r}; accepted: "
                 f"{list(IMAGE_FORMATS)}"
             )
         if self.raw_format not in RAW_FORMATS:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.raw_format {self.raw_format!r}; accepted: {list(RAW_FORMATS)}"
             )
         if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"RecorderConfig.jpeg_quality {self.jpeg_quality!r}; accepted: 1..100")
+            raise RecorderInputError(
+                f"RecorderConfig.jpeg_quality {self.jpeg_quality!r}; accepted: 1..100"
+            )
         if not 0 < self.chunk_max_duration_s <= 1.0:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.chunk_max_duration_s {self.chunk_max_duration_s!r}; accepted: "
                 "(0, 1] s (crash safety promises at most 1 s lost)"
             )
         if not 0 <= self.reorder_window_s <= 1.0 - self.chunk_max_duration_s + 1e-12:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.reorder_window_s {self.reorder_window_s!r} with "
                 f"chunk_max_duration_s {self.chunk_max_duration_s!r}; accepted: a window >= 0 "
                 "and the two together at most 1 s (crash safety promises at most 1 s lost)"
             )
         if self.chunk_max_bytes < 64 * 1024:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.chunk_max_bytes {self.chunk_max_bytes!r}; accepted: >= 65536"
             )
         if self.queue_max_bytes <= 0 or self.queue_max_items <= 0:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig queue bounds must be positive, got queue_max_bytes="
                 f"{self.queue_max_bytes!r}, queue_max_items={self.queue_max_items!r}"
             )
         if self.on_backlog not in BACKLOG_POLICIES:
-            raise ValueError(
+            raise RecorderInputError(
                 f"RecorderConfig.on_backlog {self.on_backlog!r}; accepted: {list(BACKLOG_POLICIES)}"
             )

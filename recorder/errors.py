@@ -15,3 +15,8 @@ class EpisodeFileError(RecorderError):
 
 class CatalogError(RecorderError):
     """The catalog has no such episode, or was asked for a value it does not accept."""
+
+
+class RecorderInputError(RecorderError, ValueError):
+    """A value the recorder does not accept (a config field, a label, a trim, a format): the
+    message names it and what is accepted."""

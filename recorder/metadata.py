@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from recorder import topics
+from recorder.errors import RecorderInputError
 
 LIGHTINGS = ("normal", "dim")
 THERMAL_GAINS = ("auto", "ambient")  # the thermal camera's gain (studio/sim/thermal.py, GAINS)
@@ -52,26 +53,28 @@ class EpisodeMeta:
 
     def __post_init__(self) -> None:
         if not self.scenario:
-            raise ValueError(
+            raise RecorderInputError(
                 f"EpisodeMeta.scenario must be a non-empty name, got {self.scenario!r}"
             )
         if self.lighting not in LIGHTINGS:
-            raise ValueError(f"EpisodeMeta.lighting {self.lighting!r}; accepted: {list(LIGHTINGS)}")
+            raise RecorderInputError(
+                f"EpisodeMeta.lighting {self.lighting!r}; accepted: {list(LIGHTINGS)}"
+            )
         if self.thermal_gain not in THERMAL_GAINS:
-            raise ValueError(
+            raise RecorderInputError(
                 f"EpisodeMeta.thermal_gain {self.thermal_gain!r}; accepted: {list(THERMAL_GAINS)}"
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ValueError(f"EpisodeMeta.seed must be an int, got {self.seed!r}")
+            raise RecorderInputError(f"EpisodeMeta.seed must be an int, got {self.seed!r}")
         origin = self.time_origin_ns
         if origin is not None and (not isinstance(origin, int) or origin < 0):
-            raise ValueError(
+            raise RecorderInputError(
                 f"EpisodeMeta.time_origin_ns {origin!r}; accepted: None or Unix ns >= 0"
             )
         try:
             json.dumps(self.initial_objects)
         except TypeError as exc:
-            raise ValueError(
+            raise RecorderInputError(
                 f"EpisodeMeta.initial_objects must be JSON-serialisable (lists, not arrays): {exc}"
             ) from None
 

@@ -22,7 +22,7 @@ from mcap.records import Chunk, ChunkIndex, Message, Metadata
 from mcap.stream_reader import breakup_chunk
 
 from recorder import codec, topics
-from recorder.errors import EpisodeFileError
+from recorder.errors import EpisodeFileError, RecorderInputError
 from recorder.messages import ActionSample, JointSample, SafetySample, Sample
 from recorder.metadata import EpisodeMeta
 from recorder.probe import probe
@@ -189,10 +189,10 @@ class EpisodeReader:
     ) -> Iterator[AlignedFrame]:
         """Frames at `rate_hz` from start_s to end_s [s from episode start], zero-order hold."""
         if rate_hz <= 0:
-            raise ValueError(f"rate_hz {rate_hz!r}; accepted: > 0")
+            raise RecorderInputError(f"rate_hz {rate_hz!r}; accepted: > 0")
         for v in views:
             if v not in topics.VIEWS:
-                raise ValueError(f"unknown view {v!r}; accepted: {list(topics.VIEWS)}")
+                raise RecorderInputError(f"unknown view {v!r}; accepted: {list(topics.VIEWS)}")
         t0 = self.start_ns if start_s is None else self.start_ns + max(0, round(start_s * 1e9))
         t1 = self.end_ns if end_s is None else min(self.end_ns, self.start_ns + round(end_s * 1e9))
         view_topics = {topics.VIEWS[v][0]: v for v in views}

@@ -24,7 +24,7 @@ import numpy.typing as npt
 from recorder import files, topics
 from recorder.catalog import Catalog
 from recorder.config import RecorderConfig
-from recorder.errors import RecorderError, RecordingStoppedError
+from recorder.errors import RecorderError, RecorderInputError, RecordingStoppedError
 from recorder.metadata import EpisodeMeta
 from recorder.scene import MeshPart
 from recorder.writer import EpisodeWriter
@@ -45,7 +45,7 @@ class EpisodeSummary:
 def _vec(x: Any, n: int, what: str) -> np.ndarray:
     a = np.array(x, dtype=np.float64)  # a copy: the caller may reuse its buffer
     if a.shape != (n,):
-        raise ValueError(f"{what} must have shape ({n},), got {a.shape}")
+        raise RecorderInputError(f"{what} must have shape ({n},), got {a.shape}")
     return a
 
 
@@ -191,7 +191,7 @@ class Recorder:
             if img is not None:
                 a = np.array(img, dtype=np.uint8)
                 if a.ndim != 3 or a.shape[2] != 3:
-                    raise ValueError(f"{view} must be (H, W, 3) uint8, got {a.shape}")
+                    raise RecorderInputError(f"{view} must be (H, W, 3) uint8, got {a.shape}")
                 topic, frame = topics.VIEWS[view]
                 ok &= self._submit(("image", topic, t_ns, frame, a), a.nbytes)
         if self.config.record_raw:
@@ -202,7 +202,9 @@ class Recorder:
                 if arr is not None:
                     a = np.array(arr, dtype=np.float32)
                     if a.ndim != 2:
-                        raise ValueError(f"{topic} image must be (H, W) float32, got {a.shape}")
+                        raise RecorderInputError(
+                            f"{topic} image must be (H, W) float32, got {a.shape}"
+                        )
                     ok &= self._submit(("raw", topic, t_ns, frame, a), a.nbytes)
         return ok
 
@@ -212,10 +214,12 @@ class Recorder:
         """Camera intrinsics for frame `rgbd_camera` or `thermal_camera`. K: (3, 3) [px]."""
         by_frame = topics.CALIBRATION_TOPIC_BY_FRAME
         if frame_id not in by_frame:
-            raise ValueError(f"calibration frame_id {frame_id!r}; accepted: {sorted(by_frame)}")
+            raise RecorderInputError(
+                f"calibration frame_id {frame_id!r}; accepted: {sorted(by_frame)}"
+            )
         Km = np.array(K, dtype=np.float64)
         if Km.shape != (3, 3):
-            raise ValueError(f"K must have shape (3, 3), got {Km.shape}")
+            raise RecorderInputError(f"K must have shape (3, 3), got {Km.shape}")
         topic = topics.CALIBRATION_TOPIC_BY_FRAME[frame_id]
         return self._submit(("calibration", topic, t_ns, frame_id, Km, width, height), 200)
 
@@ -237,7 +241,7 @@ class Recorder:
             own, M = value if isinstance(value, tuple) else (parent, value)
             Mm = np.array(M, dtype=np.float64)
             if Mm.shape != (4, 4):
-                raise ValueError(f"T_{own}_{child} must have shape (4, 4), got {Mm.shape}")
+                raise RecorderInputError(f"T_{own}_{child} must have shape (4, 4), got {Mm.shape}")
             tfs[child] = (own, Mm)
         if static:
             self._static_tf.update(tfs)
@@ -251,7 +255,7 @@ class Recorder:
         for p in parts:
             v, f = np.asarray(p.vertices), np.asarray(p.faces)
             if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-                raise ValueError(
+                raise RecorderInputError(
                     f"mesh of {p.frame_id!r}: vertices (V, 3) and faces (F, 3) expected, got "
                     f"{v.shape} and {f.shape}"
                 )
@@ -322,7 +326,7 @@ class Recorder:
         topic, t_ns = item[1], item[2]
         last = self._last_t.get(topic)
         if t_ns < 0 or (last is not None and t_ns < last):
-            raise ValueError(
+            raise RecorderInputError(
                 f"{topic}: time {t_ns} ns goes backwards (last {last} ns); log times are "
                 "simulated ns from the episode start and must not decrease"
             )

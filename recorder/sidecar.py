@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from recorder import files
+from recorder.errors import RecorderInputError
 
 SUCCESS = "success"
 FAILURE = "failure"
@@ -30,12 +31,12 @@ class Labels:
 
     def __post_init__(self) -> None:
         if self.label not in LABELS:
-            raise ValueError(f"label {self.label!r}; accepted: {list(LABELS)}")
+            raise RecorderInputError(f"label {self.label!r}; accepted: {list(LABELS)}")
         s, e = self.trim_start_s, self.trim_end_s
         if s is not None and s < 0:
-            raise ValueError(f"trim start {s!r} s; accepted: >= 0")
+            raise RecorderInputError(f"trim start {s!r} s; accepted: >= 0")
         if s is not None and e is not None and e <= s:
-            raise ValueError(f"trim end {e!r} s must be after trim start {s!r} s")
+            raise RecorderInputError(f"trim end {e!r} s must be after trim start {s!r} s")
         if self.prompt is not None:
             check_prompt(self.prompt)
 
@@ -51,7 +52,7 @@ def check_prompt(prompt: str) -> str:
     """`prompt` stripped, or ValueError naming what is accepted."""
     text = prompt.strip()
     if not text or len(text) > MAX_PROMPT_CHARS or any(c in text for c in "\r\n\t"):
-        raise ValueError(
+        raise RecorderInputError(
             f"prompt {prompt[:40]!r}; accepted: one line of 1-{MAX_PROMPT_CHARS} characters"
         )
     return text

@@ -2,7 +2,8 @@
 
 Each sub-command lives in `studio/commands/<name>.py` with a `register(subparsers)` function;
 heavy imports (MuJoCo, torch) happen inside the command, so `safenight --help` is instant.
-Errors a user can fix (`StudioError`, `ValueError` from configs) print one line and exit 2.
+Errors a user can fix (the packages' roots: `StudioError`, `RecorderError`, `PolicyError`,
+`SafetyError`) print one line and exit 2; anything else is a bug and prints its traceback.
 """
 
 from __future__ import annotations
@@ -51,11 +52,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    from policy.config import PolicyError
+    from policy.safety.errors import SafetyError
+    from recorder.errors import RecorderError
     from studio.errors import StudioError
 
     try:
         return int(args.func(args) or 0)
-    except (StudioError, ValueError) as exc:
+    except (StudioError, RecorderError, PolicyError, SafetyError) as exc:
         print(f"safenight {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

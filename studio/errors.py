@@ -6,3 +6,7 @@ class StudioError(Exception):
 
     The message says what was wrong and what is accepted.
     """
+
+
+class StudioInputError(StudioError, ValueError):
+    """A configuration value out of range (a sensor, a thermal camera, a file's content)."""

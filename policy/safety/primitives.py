@@ -15,11 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from policy.safety.errors import SafetyConfigError
+
 
 def _pose(T: Any) -> tuple[tuple[float, ...], ...]:
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4):
-        raise ValueError(f"pose must be 4x4, got shape {T.shape}")
+        raise SafetyConfigError(f"pose must be 4x4, got shape {T.shape}")
     return tuple(tuple(float(v) for v in row) for row in T)
 
 
@@ -38,7 +40,9 @@ class HalfSpace:
     def __post_init__(self) -> None:
         n = np.asarray(self.normal_base, dtype=float)
         if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
-            raise ValueError(f"HalfSpace {self.name!r}: normal must be a unit 3-vector, got {n}")
+            raise SafetyConfigError(
+                f"HalfSpace {self.name!r}: normal must be a unit 3-vector, got {n}"
+            )
 
     kind = "halfspace"
 
@@ -63,7 +67,9 @@ class Box:
     def at(cls, name: str, T_base_box: Any, half_extents_m: Any) -> Box:
         he = tuple(float(v) for v in half_extents_m)
         if len(he) != 3 or min(he) <= 0:
-            raise ValueError(f"Box {name!r}: half extents must be 3 positive numbers, got {he}")
+            raise SafetyConfigError(
+                f"Box {name!r}: half extents must be 3 positive numbers, got {he}"
+            )
         return cls(name, _pose(T_base_box), he)  # type: ignore[arg-type]
 
     @property
@@ -91,7 +97,7 @@ class Cylinder:
     @classmethod
     def at(cls, name: str, T_base_cylinder: Any, radius_m: float, half_length_m: float) -> Cylinder:
         if radius_m <= 0 or half_length_m <= 0:
-            raise ValueError(f"Cylinder {name!r}: radius and half length must be > 0")
+            raise SafetyConfigError(f"Cylinder {name!r}: radius and half length must be > 0")
         return cls(name, _pose(T_base_cylinder), float(radius_m), float(half_length_m))
 
     @property

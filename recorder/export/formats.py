@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Final
 
 from recorder.dataset import Dataset
+from recorder.errors import RecorderInputError
 from recorder.export import FORMATS
 from recorder.export.frames import ExportConfig, ExportSummary, Progress
 from recorder.export.lerobot import export_lerobot
@@ -23,5 +24,5 @@ assert set(EXPORTERS) == set(FORMATS), "every format in recorder.export.FORMATS 
 
 def exporter(name: str) -> Exporter:
     if name not in EXPORTERS:
-        raise ValueError(f"export format {name!r}; accepted: {list(FORMATS)}")
+        raise RecorderInputError(f"export format {name!r}; accepted: {list(FORMATS)}")
     return EXPORTERS[name]

@@ -17,7 +17,7 @@ import pyarrow as pa
 from recorder import sidecar, topics
 from recorder.catalog import EpisodeRow
 from recorder.dataset import Dataset
-from recorder.errors import RecorderError
+from recorder.errors import RecorderError, RecorderInputError
 from recorder.export import lerobot_meta as meta
 from recorder.export.video import even_shape
 from recorder.reader import EpisodeReader
@@ -42,18 +42,20 @@ class ExportConfig:
     def __post_init__(self) -> None:
         fps = self.fps
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or fps != int(fps):
-            raise ValueError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
+            raise RecorderInputError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
         if not 1 <= fps <= 1000:
-            raise ValueError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
+            raise RecorderInputError(f"ExportConfig.fps {fps!r}; accepted: a whole number 1..1000")
         object.__setattr__(self, "fps", int(fps))
         bad = [lb for lb in self.labels if lb not in sidecar.LABELS]
         if bad or not self.labels:
-            raise ValueError(
+            raise RecorderInputError(
                 f"ExportConfig.labels {self.labels!r}; accepted: {list(sidecar.LABELS)}"
             )
         bad = [v for v in self.views if v not in topics.VIEWS]
         if bad or not self.views:
-            raise ValueError(f"ExportConfig.views {self.views!r}; accepted: {list(topics.VIEWS)}")
+            raise RecorderInputError(
+                f"ExportConfig.views {self.views!r}; accepted: {list(topics.VIEWS)}"
+            )
 
 
 @dataclass(frozen=True)

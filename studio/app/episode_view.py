@@ -20,6 +20,7 @@ import viser
 from recorder import EpisodeReader, topics
 from recorder.messages import ImageSample, JointSample, TransformsSample
 from studio.app.scene_view import SHOWN_GROUPS, SceneView
+from studio.errors import StudioInputError
 from studio.sim import groups
 from studio.sim.scene import World, WorldConfig
 
@@ -32,7 +33,7 @@ class EpisodeView:
         self.reader = EpisodeReader.open(path)
         meta = self.reader.meta
         if meta is None:
-            raise ValueError(f"{path.name} has no episode record")
+            raise StudioInputError(f"{path.name} has no episode record")
         self.meta = meta
         cfg = WorldConfig(
             meta.scenario,

@@ -20,6 +20,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from studio.errors import StudioInputError
 from studio.sim import groups
 from studio.sim.scene import RGBD_CAMERA, THERMAL_CAMERA, World
 from studio.sim.thermal import ThermalCameraConfig, image_from_radiance, scene_radiance
@@ -40,9 +41,11 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         if not 32 <= self.image_size <= 640:
-            raise ValueError(f"image_size must be in [32, 640] px, got {self.image_size}")
+            raise StudioInputError(f"image_size must be in [32, 640] px, got {self.image_size}")
         if self.lighting not in ("normal", "dim"):
-            raise ValueError(f"Unknown lighting {self.lighting!r}; available: ['normal', 'dim']")
+            raise StudioInputError(
+                f"Unknown lighting {self.lighting!r}; available: ['normal', 'dim']"
+            )
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,8 @@ from functools import cache
 import cv2
 import numpy as np
 
+from studio.errors import StudioInputError
+
 H_PLANCK = 6.62607015e-34
 C_LIGHT = 2.99792458e8
 K_BOLTZMANN = 1.380649e-23
@@ -59,15 +61,15 @@ class ThermalCameraConfig:
 
     def __post_init__(self) -> None:
         if self.palette not in PALETTES:
-            raise ValueError(
+            raise StudioInputError(
                 f"Unknown thermal palette {self.palette!r}; available: {list(PALETTES)}"
             )
         if self.gain not in GAINS:
-            raise ValueError(f"Unknown thermal gain {self.gain!r}; available: {list(GAINS)}")
+            raise StudioInputError(f"Unknown thermal gain {self.gain!r}; available: {list(GAINS)}")
         if not self.ambient_span_k[0] < self.ambient_span_k[1]:
-            raise ValueError(f"ambient_span_k must be (low, high), got {self.ambient_span_k}")
+            raise StudioInputError(f"ambient_span_k must be (low, high), got {self.ambient_span_k}")
         if not 0 < self.netd_k < 1:
-            raise ValueError(f"netd_k must be in (0, 1) K, got {self.netd_k}")
+            raise StudioInputError(f"netd_k must be in (0, 1) K, got {self.netd_k}")
 
 
 @cache
@@ -131,7 +133,7 @@ def palette_lut(name: str) -> np.ndarray:
         grey = np.arange(256, dtype=np.uint8)[:, None]
         return cv2.applyColorMap(grey, cv2.COLORMAP_RAINBOW)[:, 0, ::-1].copy()
     if name != "iron":
-        raise ValueError(f"Unknown thermal palette {name!r}; available: {list(PALETTES)}")
+        raise StudioInputError(f"Unknown thermal palette {name!r}; available: {list(PALETTES)}")
     # The "ironbow" palette of thermal cameras: black - indigo - magenta - orange - yellow - white.
     stops = np.array([0.0, 0.12, 0.3, 0.5, 0.7, 0.88, 1.0])
     colours = np.array(

@@ -225,6 +225,11 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     tab(page, "Teleop")
     page.get_by_label("Safety filter (CBF)").check()  # type: ignore[attr-defined]
     wait_text(page, "filter on")
+    # a fresh layout at the home pose (earlier tests moved the arm): the wall 5 cm behind the
+    # tool again; the filter stays on across the rebuild
+    page.get_by_role("button", name="Reset with a new seed").click()  # type: ignore[attr-defined]
+    time.sleep(3.0)
+    wait_text(page, "filter on")
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
     wait_text(page, "REC")
     time.sleep(0.5)
