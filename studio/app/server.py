@@ -20,6 +20,7 @@ import viser
 
 from recorder import Recorder, RecorderConfig
 from studio.app import dataset_tab, replay_tab
+from studio.app.camera_presets import CameraPresets
 from studio.app.control import Control, Shared, notify, set_value
 from studio.app.dataset_tab import DatasetTab
 from studio.app.live_scene import LiveScene
@@ -91,6 +92,7 @@ class StudioServer:
         self.control_md = gui.add_markdown("")
         self.take = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self.view = gui.add_dropdown("3D view", VIEWS, initial_value="live")
+        self.camera = CameraPresets(self.server)  # moves only the clicking client's camera
         tabs = gui.add_tab_group()
         with tabs.add_tab("Teleop", viser.Icon.HAND_FINGER):
             self.teleop = TeleopTab(self.server, self.state, self.control, cfg, self.panes)
@@ -105,7 +107,7 @@ class StudioServer:
             self.state,
             self.physics,
             self.recording,
-            [self.live, self.teleop],
+            [self.live, self.teleop, self.camera],
             pane_hz=pane_hz,
             rig_factory=rig_factory(bench),
         )

@@ -77,6 +77,21 @@ def wait_text(page: object, text: str, timeout_s: float = 90) -> None:
     page.get_by_text(text).first.wait_for(timeout=timeout_s * 1000)  # type: ignore[attr-defined]
 
 
+def sim_time_s(page: object) -> float:
+    """The bench's simulated time [s] from the status bar."""
+    text = page.get_by_text("sim t").first.inner_text()  # type: ignore[attr-defined]
+    return float(re.search(r"sim t\s+([0-9.]+)\s*s", text).group(1))  # type: ignore[union-attr]
+
+
+def wait_sim(page: object, seconds: float, timeout_s: float = 120) -> None:
+    """Wait until the bench has simulated `seconds` more: on a loaded machine it runs slower
+    than the wall clock, and a test that sleeps in wall time sees it unfinished."""
+    start, deadline = sim_time_s(page), time.monotonic() + timeout_s
+    while sim_time_s(page) < start + seconds:
+        assert time.monotonic() < deadline, f"the bench did not simulate {seconds} s"
+        time.sleep(0.25)
+
+
 PANE_STATE = """() => { const i = document.getElementById('pane');
   return {pane: location.pathname, width: i.naturalWidth, height: i.naturalHeight,
           complete: i.complete, busy, pending: !!pending, shown: !!shown}; }"""
@@ -214,8 +229,8 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
 def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     page: object, data: Path
 ) -> None:
-    """Tick the filter, record, jog the master 10 cm forward through Scenario III's wall (5 cm
-    behind the tool): the slave stops short, by the recorded joints' forward kinematics
+    """Tick the filter, record, jog the master forward through Scenario III's wall (5 cm behind
+    the tool): the slave stops short, by the recorded joints' forward kinematics
     (pinocchio's, not the filter's), and /safety/filter has the interventions and MuJoCo's count
     of steps inside (none)."""
     import pinocchio as pin
@@ -233,10 +248,10 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
     wait_text(page, "REC")
     time.sleep(0.5)
-    for _ in range(10):
+    for _ in range(16):  # 16 cm asked: well past the wall even if a loaded machine drops a key
         page.keyboard.press("I")  # type: ignore[attr-defined]
-        time.sleep(0.2)
-    time.sleep(2.5)
+        time.sleep(0.25)
+    wait_sim(page, 3.0)  # 3 s of the bench's time for the master to get there
     page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
     wait_text(page, "Episode saved")
     page.get_by_label("Safety filter (CBF)").uncheck()  # type: ignore[attr-defined]
@@ -258,10 +273,37 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
 
     master_dx = x(master[-1].position) - x(master[0].position)
     slave_dx = x(slave[-1].position) - x(slave[0].position)
-    assert master_dx == pytest.approx(0.10, abs=0.01)
+    assert master_dx > 0.08, f"the master went {master_dx:.3f} m: not 3 cm past the wall"
     assert slave_dx < 0.06, f"the slave went {slave_dx:.3f} m; the wall is 0.05 m behind the tool"
     assert any(r.intervened for r in records)
     assert all(r.violation_steps == 0 for r in records) and len(records) > 20
+
+
+def test_the_camera_presets_move_the_3d_view(page: object) -> None:
+    """Top, then Side: the 3D view (the page's left part) changes far more than it does by
+    itself while nothing is clicked; a reload puts the default camera back for the next tests."""
+
+    def view() -> np.ndarray:
+        return pixels(page).astype(float)[:, :1000]
+
+    def differ(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.abs(a - b).mean())
+
+    tab(page, "Teleop")
+    before = view()
+    time.sleep(1.5)
+    still = differ(view(), before)  # the arm and panes moving on their own
+    page.get_by_role("button", name="Top", exact=True).click()  # type: ignore[attr-defined]
+    time.sleep(2.0)
+    top = view()
+    page.get_by_role("button", name="Side", exact=True).click()  # type: ignore[attr-defined]
+    time.sleep(2.0)
+    side = view()
+    assert differ(top, before) > 3 * still + 2
+    assert differ(side, top) > 3 * still + 2
+    page.reload()  # type: ignore[attr-defined]
+    page.get_by_text("sim t").first.wait_for()  # type: ignore[attr-defined]
+    page.locator("canvas").first.wait_for()  # type: ignore[attr-defined]
 
 
 def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
