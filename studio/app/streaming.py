@@ -24,6 +24,7 @@ import numpy as np
 from studio.app.physics import PhysicsThread
 from studio.app.recording import LiveRecording
 from studio.app.state import StudioState
+from studio.errors import StudioError
 from studio.sim.robot_frames import tf_frames
 from studio.sim.scene import World
 from studio.sim.sensors import CameraModel, Frames, SensorRig
@@ -69,6 +70,18 @@ class SensorThread(threading.Thread):
         self.period_s = 1.0 / pane_hz
         self.frames_rendered = 0
 
+    def _open_rig(self, world: World) -> Any:
+        try:
+            return self.rig_factory(world)
+        except StudioError as exc:  # a bench camera missing: the studio still serves
+            return self._fall_back(world, exc)
+
+    def _fall_back(self, world: World, exc: Exception) -> SensorRig:
+        log.error("bench cameras unavailable: %s", exc)
+        self.state.notify("Bench cameras unavailable", f"{exc}; showing the simulator's views")
+        self.rig_factory = SensorRig
+        return SensorRig(world)
+
     def run(self) -> None:
         rig: Any = None  # a SensorRig, or anything with its render / cameras / close
         generation, target_version, k, shown = -1, -1, 0, -1
@@ -81,7 +94,7 @@ class SensorThread(threading.Thread):
             if gen != generation:
                 if rig is not None:
                     rig.close()
-                rig = self.rig_factory(world)
+                rig = self._open_rig(world)
                 cameras = rig.cameras()
                 with self.state.lock:
                     if ph.generation == gen:
@@ -102,7 +115,12 @@ class SensorThread(threading.Thread):
                 if self.state.master_target_version != target_version:
                     target_version = self.state.master_target_version
                     T_target = ph.T_world_master_base() @ ph.session.master.T_base_target
-            frames = rig.render(snap, k)
+            try:
+                frames = rig.render(snap, k)
+            except StudioError as exc:  # a bench camera gone: say so, go on with the simulator's
+                rig.close()
+                rig = self._fall_back(world, exc)
+                frames = rig.render(snap, k)
             k += 1
             if self.recording.sink is not None:
                 tf = tf_frames(world.model, snap, world.slave.tcp_site, world.moving_objects)

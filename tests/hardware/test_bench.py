@@ -142,3 +142,24 @@ def test_the_cli_refuses_a_wrong_bench_with_exit_code_2(tmp_path: Path):
     assert out.stderr.strip().count("\n") == 0 and "cameras.thermal.backend = 'flir'" in out.stderr
     with pytest.raises(HardwareError, match="cannot read the bench file"):
         load(tmp_path / "missing.toml")
+
+
+def test_a_missing_bench_camera_falls_back_to_the_simulator_and_says_so(tmp_path: Path):
+    bench = parse("[cameras.thermal]\nbackend = 'tc001'\ndevice = '/dev/video57'\n")
+    state = StudioState()
+    rec = LiveRecording(Recorder.create(tmp_path / "episodes"), lambda what, msg: None)
+    ph = PhysicsThread(state, WorldConfig("mirror", seed=0), rec)
+    sensors = SensorThread(state, ph, rec, [], rig_factory=rig_factory(bench))
+    ph.start()
+    sensors.start()
+    try:
+        until(lambda: sensors.frames_rendered > 3)  # the panes go on, from the simulator
+    finally:
+        state.stop.set()
+        sensors.join(timeout=30)
+        ph.join(timeout=30)
+        rec.close()
+    notice = state.notices.get_nowait()
+    assert (
+        notice.title == "Bench cameras unavailable" and "no TC001 at '/dev/video57'" in notice.body
+    )
