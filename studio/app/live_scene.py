@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import viser
 
 from policy.safety.workcells import workcell
@@ -39,6 +40,14 @@ class LiveScene:
         self.view: SceneView | None = None
         self.constraints: ConstraintSurfaces | None = None
         self._visible = True
+        # where the slave is asked to go (the master's target, on the slave's bench): with the
+        # safety filter on, the slave stopping short of it is the filter at work
+        # (a sphere, not a frame: red axes beside the gizmo's red handle would confuse a grab)
+        self.ghost = server.scene.add_icosphere(
+            f"{ROOT}/slave_target", radius=0.012, color=(40, 200, 230), opacity=0.6,
+            cast_shadow=False, receive_shadow=False,
+        )  # fmt: skip
+        self._ghost_T: np.ndarray | None = None
         # which arm is which: the operator drives the master; the cameras and the task see the slave
         self.labels = [
             server.scene.add_label(
@@ -62,6 +71,7 @@ class LiveScene:
             self.view.visible = value
         for label in self.labels:
             label.visible = value
+        self.ghost.visible = value
 
     def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
         if self.view is not None:
@@ -77,3 +87,7 @@ class LiveScene:
         if self.view is not None and self._visible and now - self._posed_at >= self.pose_period_s:
             self._posed_at = now
             self.view.update(live.snapshot)
+            T = live.T_base_target
+            if T is not None and (self._ghost_T is None or not np.array_equal(T, self._ghost_T)):
+                self._ghost_T = T.copy()  # the slave's base is the world origin
+                self.ghost.position = tuple(T[:3, 3])

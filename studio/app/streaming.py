@@ -44,6 +44,7 @@ class LiveFrame:
     frames: Frames
     T_world_target: np.ndarray | None  # set when the target moved other than by the gizmo
     fps: float
+    T_base_target: np.ndarray | None = None  # the master's TCP target in its base frame, always
 
 
 class LiveConsumer(Protocol):
@@ -107,10 +108,12 @@ class SensorThread(threading.Thread):
                 time.sleep(self.period_s)
                 continue
             T_target = None
+            T_base_target: np.ndarray | None = None
             with self.state.lock:
                 if ph.generation != generation:
                     continue
                 snap = world.snapshot()
+                T_base_target = ph.session.master.T_base_target.copy()
                 t_session_ns = ph.session.t_ns
                 if self.state.master_target_version != target_version:
                     target_version = self.state.master_target_version
@@ -130,7 +133,7 @@ class SensorThread(threading.Thread):
                 fps = n_fps / (time.perf_counter() - t_fps)
                 t_fps, n_fps = time.perf_counter(), 0
                 self.state.update_status(pane_fps=fps)
-            live = LiveFrame(snap, frames, T_target, fps)
+            live = LiveFrame(snap, frames, T_target, fps, T_base_target)
             for c in self.consumers:
                 try:
                     c.show(live)
