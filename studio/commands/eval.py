@@ -201,7 +201,7 @@ def _tasks_bar(bar: Any, description: str, total: int) -> Any:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from studio.eval.report import cell_dict, summarise
+    from studio.eval.cells import cell_dict, summarise
     from studio.eval.sweep import ORACLE, RunRef, discover_runs, oracle_run, plan, run_tasks
 
     _check_jobs(args)

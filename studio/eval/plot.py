@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 if TYPE_CHECKING:
-    from studio.eval.report import Cell
+    from studio.eval.cells import Cell
 
 WIDTH_PX, PANEL_H_PX, MARGIN_PX = 1100, 230, 60
 COLORS_BGR = {
@@ -29,7 +29,7 @@ def _text(img: np.ndarray, s: str, xy: tuple[int, int], scale: float = 0.45) -> 
 
 
 def plot_cells(cells: Sequence[Cell], path: str | Path) -> None:
-    from studio.eval.report import COLUMNS, ROWS, VARIANT_TITLES
+    from studio.eval.cells import COLUMNS, ROWS, VARIANT_TITLES
 
     cases = [c for c in ROWS if any(x.case == c for x in cells)]
     order = [*COLORS_BGR]

@@ -15,7 +15,7 @@ from policy.data import SyntheticEpisodes
 from policy.train import train
 from studio.cli import main
 from studio.eval.attention import PAPER as ATTENTION_PAPER
-from studio.eval.report import summarise
+from studio.eval.cells import summarise
 from studio.eval.sweep import (
     TRIALS_FILE,
     RunRef,
