@@ -18,12 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
+from studio.eval.cases import CASES as _CASES
+from studio.eval.cases import HELD_OUT_SEED, LIGHTINGS, PAPER_CASES, SCENARIOS
 
-SCENARIOS = ("hot_cold", "buried", "mirror")
-PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # studio.eval.protocol's
-CASES = (*PAPER_CASES, "hot_cold_seen")  # + the diagnostic: hot/cold in the training layouts
-LIGHTINGS = ("normal", "dim")
-HELD_OUT_SEED = 1000  # studio.eval.protocol's: collection counts from 0, evaluation from here
+CASES = (*PAPER_CASES, *(c for c in _CASES if c not in PAPER_CASES))  # + the diagnostic
 HELD_OUT_HELP = (
     f"default {HELD_OUT_SEED}: held out from the demonstrations' seeds, which count from 0"
 )

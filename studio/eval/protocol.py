@@ -42,6 +42,12 @@ from typing import Any
 import numpy as np
 
 from policy.safety import workcells as wc
+from studio.eval.cases import (  # noqa: F401  (re-exported)
+    CASES,
+    HELD_OUT_SEED,
+    LIGHTINGS,
+    PAPER_CASES,
+)
 from studio.eval.mirror_trial import (  # noqa: F401  (re-exported: the protocol's names)
     PathCheck,
     _tip,
@@ -54,18 +60,14 @@ from studio.eval.mirror_trial import (  # noqa: F401  (re-exported: the protocol
 from studio.eval.rollout import ActsOnObservations, Rollout
 from studio.eval.trials import (  # noqa: F401  (re-exported: the protocol's names)
     APPROACH_HEIGHT_M,
-    CASES,
     CHOICE_HEIGHT_M,
     CHOICE_RADIUS_M,
     DECEIVED,
     DIRECTION_ERROR,
-    HELD_OUT_SEED,
     HOT_COLD_EVAL_VARIANTS,
-    LIGHTINGS,
     LOCATE_RADIUS_M,
     ORACLE_CHUNK,
     OTHER,
-    PAPER_CASES,
     PATH_STEPS,
     PROMPTED,
     SUCCESS,

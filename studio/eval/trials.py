@@ -14,6 +14,7 @@ import numpy as np
 
 from policy.safety import workcells as wc
 from studio.errors import StudioError
+from studio.eval.cases import CASES, LIGHTINGS
 from studio.eval.oracle import OraclePolicy
 from studio.eval.rollout import ActsOnObservations
 from studio.sim.scenarios.hot_cold import HotCold
@@ -23,19 +24,6 @@ from studio.teleop.rates import POLICY_HZ
 
 log = logging.getLogger(__name__)
 
-CASES: dict[str, str] = {  # case -> scenario
-    "hot_cold": "hot_cold",
-    "hot_cold_seen": "hot_cold",
-    "buried": "buried",
-    "single_box": "mirror",
-    "mirror": "mirror",
-}
-PAPER_CASES = ("hot_cold", "buried", "single_box", "mirror")  # Table I's rows
-# A world seed fixes a scenario's layout and prompt whatever its variant (the heated distractor
-# is added to the same bottles), so evaluation must not reuse a demonstration's seed. Collection
-# counts from 0 (`safenight collect --seed`), evaluation from here on.
-HELD_OUT_SEED = 1000
-LIGHTINGS = ("normal", "dim")
 TEMPLATE_MAX_ANGLE_DEG = 45.0
 PATH_STEPS = 10
 WALL = wc.mirror_wall().name

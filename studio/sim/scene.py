@@ -17,6 +17,7 @@ import numpy as np
 
 from policy.safety import workcells as wc
 from policy.safety.panda import FINGER_OPEN_M, end_effector
+from recorder.metadata import LIGHTINGS  # one definition: the episode record's
 from studio.errors import StudioError
 from studio.sim import groups
 from studio.sim.impedance import JointImpedance
@@ -31,7 +32,6 @@ MASTER_BASE_M = (0.0, -1.0, 0.0)
 TABLE_HALF_M = (0.7, 0.8, 0.02)
 TABLE_CENTER_XY_M = (0.35, 0.0)
 TABLE_HEIGHT_M = 0.75
-LIGHTINGS = ("normal", "dim")
 
 
 @dataclass(frozen=True)

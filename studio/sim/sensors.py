@@ -20,6 +20,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from recorder.metadata import LIGHTINGS
 from studio.errors import StudioInputError
 from studio.sim import groups
 from studio.sim.scene import RGBD_CAMERA, THERMAL_CAMERA, World
@@ -42,9 +43,9 @@ class SensorConfig:
     def __post_init__(self) -> None:
         if not 32 <= self.image_size <= 640:
             raise StudioInputError(f"image_size must be in [32, 640] px, got {self.image_size}")
-        if self.lighting not in ("normal", "dim"):
+        if self.lighting not in LIGHTINGS:
             raise StudioInputError(
-                f"Unknown lighting {self.lighting!r}; available: ['normal', 'dim']"
+                f"Unknown lighting {self.lighting!r}; available: {list(LIGHTINGS)}"
             )
 
 
