@@ -129,6 +129,11 @@ class PandaKinematics:
         centers = kernels.sphere_centers(T, self.centers_joint_m, self.sphere_joint)
         return KinematicState(q_rad, T_base_tcp, J_tcp, centers, J[:3], J[3:])
 
+    def tcp_pose(self, q_rad: np.ndarray) -> np.ndarray:
+        """T_base_tcp (4, 4) at `q_rad`: forward kinematics only (no Jacobians, no spheres)."""
+        pin.forwardKinematics(self.model, self.data, q_rad)
+        return pin.updateFramePlacement(self.model, self.data, self._tcp_id).homogeneous
+
     def sphere_centers(self, q_rad: np.ndarray) -> np.ndarray:
         """(S, 3) sphere centres at `q_rad` from forward kinematics alone (no Jacobians): the
         filter's exact check of a step. Leaves pinocchio's data at q_rad."""

@@ -62,10 +62,6 @@ class BenchConfig:
     rgbd: RgbdSpec = field(default_factory=RgbdSpec)
     thermal: ThermalSpec = field(default_factory=ThermalSpec)
 
-    @property
-    def simulated(self) -> bool:
-        return self.arm == "sim" and self.rgbd.backend == "sim" and self.thermal.backend == "sim"
-
 
 def _choice(where: str, value: Any, accepted: tuple[str, ...]) -> str:
     if value not in accepted:

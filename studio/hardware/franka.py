@@ -63,11 +63,6 @@ class SlaveLoop:
         self.stats = LoopStats()
         self.stop_requested = False
 
-    @property
-    def max_step_rad(self) -> np.ndarray:
-        """(7,) the largest change of one command per joint [rad] (velocity limits x 1 ms)."""
-        return self._bridge.max_step_rad.copy()
-
     def push_master(self, q_master: Any) -> bool:
         """A master reading (500 Hz) [rad]; False (ignored) unless 7 finite numbers."""
         q = np.asarray(q_master, dtype=float)

@@ -130,8 +130,7 @@ class RealSenseCamera:
             raise HardwareError("the RealSense camera is not started: call start() first")
         deadline = time.monotonic() + self.timeout_s
         while (left := deadline - time.monotonic()) > 0:
-            frames = self._sync.try_wait_for_frames(max(1, int(left * 1000)))
-            ok, fs = frames if isinstance(frames, tuple) else (bool(frames), frames)
+            ok, fs = self._sync.try_wait_for_frames(max(1, int(left * 1000)))
             if not ok or fs.size() < 2:
                 continue  # one stream alone (the syncer's first frames): wait for a pair
             aligned = self._align.process(fs)

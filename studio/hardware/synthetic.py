@@ -75,7 +75,6 @@ class SyntheticRealSense:
         self._keep: list[np.ndarray] = []  # the SDK reads the pixels after on_video_frame
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.frames_sent = 0
 
     def _stream(self, kind: Any, uid: int, bpp: int, fmt: Any) -> Any:
         v = self._rs.video_stream()
@@ -107,7 +106,7 @@ class SyntheticRealSense:
             while not self._stop.is_set():
                 t0 = time.monotonic()
                 self.push(i, time.time() * 1000.0, *rgbd_pattern(i, self.width, self.height))
-                self.frames_sent = i = i + 1
+                i += 1
                 self._stop.wait(max(0.0, period - (time.monotonic() - t0)))
 
         self._thread = threading.Thread(target=feed, daemon=True, name="synthetic-realsense")

@@ -44,7 +44,6 @@ class SafeFollower:
         self.q_ref = np.asarray(q_start, dtype=float).copy()
         self.clearance = Clearance(world)
         self.interventions = 0  # readings the filter changed, since the start
-        self.stops = 0  # readings the filter refused (held the slave)
         self._reset_period()
 
     def _reset_period(self) -> None:
@@ -66,7 +65,6 @@ class SafeFollower:
         u = self._ee_delta(self.q_ref, q_master)
         r: FilterResult = self.filter.step(self.q_ref, u)
         if r.status is FilterStatus.STOPPED:
-            self.stops += 1
             log.debug("teleop filter stopped: %s", r.reason)
         if r.intervened:
             self.interventions += 1
@@ -81,8 +79,7 @@ class SafeFollower:
         return self.q_ref.copy()
 
     def _ee_delta(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-        T0 = self._kin.evaluate(q_from).T_base_tcp
-        T1 = self._kin.evaluate(q_to).T_base_tcp
+        T0, T1 = self._kin.tcp_pose(q_from), self._kin.tcp_pose(q_to)
         t = T1[:3, 3] - T0[:3, 3]
         w = Rotation.from_matrix(T1[:3, :3] @ T0[:3, :3].T).as_rotvec()
         cfg = self.filter.config

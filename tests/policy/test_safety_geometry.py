@@ -69,6 +69,7 @@ def test_no_sphere_centre_moves_farther_than_its_lever_bound(stick, frac, dq):
 
 def test_the_tcp_and_flange_match_the_workcell_and_the_urdf(stick):
     T = stick.evaluate(np.asarray(HOME_Q["mirror"])).T_base_tcp
+    np.testing.assert_allclose(stick.tcp_pose(np.asarray(HOME_Q["mirror"])), T, atol=1e-12)
     np.testing.assert_allclose(T[:3, 3], MIRROR_HOME_TCP_M, atol=2e-3)
     assert T[2, 2] == pytest.approx(-1.0, abs=1e-3)  # pointing down
     placement = stick.model.frames[stick.model.getFrameId("panda_link8")].placement

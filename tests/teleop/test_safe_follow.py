@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -65,10 +66,18 @@ def test_the_filters_work_is_recorded_at_the_policy_rate(tmp_path: Path):
     assert all(s.violation_steps == 0 for s in records)
     assert max(s.penetration_m for s in records) <= 1e-3
     assert any("wall_behind_ee" in c for s in records for c in s.active_constraints)
-    # the recorded slave commands are the filtered ones: they stop moving along +x
-    kin = session.follower.filter.robot
-    x = [kin.evaluate(c.position).T_base_tcp[0, 3] for c in commands[::100]]
-    assert max(x) < 0.5 + 1e-3 and x[-1] - x[len(x) // 2] < 2e-3
+    # the recorded slave commands are the filtered ones: posed by MuJoCo's kinematics (not the
+    # filter's), the tool stops short of the wall at x = 0.5 m and stays there
+    d = mujoco.MjData(world.model)
+    site = world.model.site(world.slave.tcp_site).id
+
+    def x(q: np.ndarray) -> float:
+        d.qpos[world._slave_qadr] = q
+        mujoco.mj_kinematics(world.model, d)
+        return float(d.site_xpos[site][0])
+
+    xs = [x(c.position) for c in commands[::100]]
+    assert max(xs) < 0.5 + 1e-3 and xs[-1] - xs[len(xs) // 2] < 2e-3
 
 
 def test_switching_the_filter_off_hands_the_slave_back_to_the_master_joints():
