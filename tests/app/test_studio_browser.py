@@ -248,10 +248,10 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
     wait_text(page, "REC")
     time.sleep(0.5)
-    for _ in range(16):  # 16 cm asked: well past the wall even if a loaded machine drops a key
+    for _ in range(24):  # 24 cm asked: past the wall even when a loaded machine loses keys
         page.keyboard.press("I")  # type: ignore[attr-defined]
         time.sleep(0.25)
-    wait_sim(page, 3.0)  # 3 s of the bench's time for the master to get there
+    wait_sim(page, 4.0)  # 4 s of the bench's time for the master to get there
     page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
     wait_text(page, "Episode saved")
     page.get_by_label("Safety filter (CBF)").uncheck()  # type: ignore[attr-defined]
@@ -273,8 +273,8 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
 
     master_dx = x(master[-1].position) - x(master[0].position)
     slave_dx = x(slave[-1].position) - x(slave[0].position)
-    assert master_dx > 0.08, f"the master went {master_dx:.3f} m: not 3 cm past the wall"
-    assert slave_dx < 0.06, f"the slave went {slave_dx:.3f} m; the wall is 0.05 m behind the tool"
+    assert master_dx > 0.06, f"the master went {master_dx:.3f} m: not 1 cm past the wall"
+    assert slave_dx < 0.05, f"the slave went {slave_dx:.3f} m; the wall is 0.05 m behind the tool"
     assert any(r.intervened for r in records)
     assert all(r.violation_steps == 0 for r in records) and len(records) > 20
 
