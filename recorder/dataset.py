@@ -6,6 +6,7 @@ and runs check / repair / rebuild. Nothing here ever removes a file.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -49,6 +50,30 @@ class Dataset:
 
     def path(self, row: EpisodeRow) -> Path:
         return self.root / row.path
+
+    def adopt(self, data: bytes, labels: sidecar.Labels | None = None) -> EpisodeRow:
+        """Add a finished episode recorded elsewhere (on another node of a cluster), given its
+        file's bytes and labels, under the next free name: never over an existing episode. A
+        file that is not a whole episode is refused and nothing is left behind."""
+        part, fd = files.claim_part(self.root)
+        try:
+            with open(fd, "wb", closefd=True) as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            info = probe(part)
+            if info.problem or info.meta is None:
+                raise RecorderError(
+                    f"the episode to adopt is not a whole Safe-Night episode "
+                    f"({info.problem or info.foreign})"
+                )
+            path = files.publish(part)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
+        if labels is not None:
+            sidecar.write(path, labels)
+        return self.catalog.index_file(path)
 
     def show(self, ref: str) -> tuple[EpisodeRow, EpisodeInfo]:
         row = self.catalog.get(ref)

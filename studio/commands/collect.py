@@ -20,11 +20,14 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from studio.cluster.ray_pool import cluster
+from studio.commands.ray_option import add_ray_option
 from studio.errors import StudioError
 
 if TYPE_CHECKING:
     from studio.sim.scenarios.base import Scenario
     from studio.sim.scene import WorldConfig
+    from studio.teleop.episode import EpisodeOutcome
 
 
 def register(sub: Any) -> None:
@@ -54,6 +57,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--no-sensors", action="store_true", help="skip camera frames (joint streams only)"
     )
+    add_ray_option(p, "the episodes")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
@@ -108,9 +112,8 @@ def run(args: argparse.Namespace) -> int:
         TimeRemainingColumn,
     )
 
-    from recorder import Recorder, RecorderConfig
     from studio.sim.scenarios import scenario_class
-    from studio.teleop.episode import run_scripted_episode
+    from studio.teleop.episode import record_episodes
 
     cls = scenario_class(args.scenario)
     if args.episodes < 1:
@@ -127,14 +130,14 @@ def run(args: argparse.Namespace) -> int:
         )
     configs = episode_configs(args, cls)
     try:
-        recorder = Recorder.create(args.out, config=RecorderConfig(on_backlog="block"))
+        Path(args.out).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise StudioError(
             f"Cannot create the dataset folder {str(args.out)!r} ({exc.strerror})"
         ) from None
-    outcomes = []
+    outcomes: list[EpisodeOutcome] = []
     with (
-        recorder,
+        cluster(args.ray),
         Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -145,10 +148,9 @@ def run(args: argparse.Namespace) -> int:
         ) as bar,
     ):
         task = bar.add_task(f"collect {args.scenario}", total=len(configs), ok=0)
-        for cfg in configs:
-            outcomes.append(
-                run_scripted_episode(cfg, recorder=recorder, sensors=not args.no_sensors)
-            )
+        sensors, ray = not args.no_sensors, args.ray is not None
+        for outcome in record_episodes(configs, args.out, sensors=sensors, ray=ray):
+            outcomes.append(outcome)
             bar.update(task, advance=1, ok=sum(o.success for o in outcomes))
     summary = {
         "scenario": args.scenario,

@@ -17,6 +17,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from studio.cluster.ray_pool import cluster
+from studio.commands.ray_option import add_ray_option
 from studio.errors import StudioError
 from studio.eval.cases import CASES as _CASES
 from studio.eval.cases import HELD_OUT_SEED, LIGHTINGS, PAPER_CASES, SCENARIOS
@@ -47,6 +49,7 @@ def register(sub: Any) -> None:
         help=f"world seed of the first trial ({HELD_OUT_HELP})",
     )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    add_ray_option(p, "the trials")
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
     )
@@ -78,6 +81,7 @@ def register(sub: Any) -> None:
         help=f"world seed of trial 0 of every cell ({HELD_OUT_HELP})",
     )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    add_ray_option(p, "the trials")
     p.add_argument("--oracle", action="store_true", help="add the scripted expert's ceiling row")
     p.add_argument(
         "--time-limit", type=float, default=None, help="closed-loop limit [s] (smoke runs)"
@@ -121,6 +125,7 @@ def register(sub: Any) -> None:
     p.add_argument("--mirror-trials", type=int, default=None, help="N per Scenario III cell")
     p.add_argument("--variants", nargs="+", default=["rgb", "rgbd", "rgbt", "rgbtd"])
     p.add_argument("--jobs", type=int, default=1, help="sweep worker processes")
+    add_ray_option(p, "collection and the sweep (training stays on this machine's device)")
     p.add_argument("--device", default="cpu", help="training device: cpu, cuda, auto")
     p.add_argument("--seed", type=int, default=0, help="world seed of the first demonstration")
     p.add_argument(
@@ -225,10 +230,10 @@ def run_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         time_limit_s=args.time_limit,
     )
-    with _bar(args.json) as bar:
+    with cluster(args.ray), _bar(args.json) as bar:
         on_record = _tasks_bar(bar, f"eval {case}", len(tasks))
         records = []
-        for rec in run_tasks(tasks, jobs=args.jobs):
+        for rec in run_tasks(tasks, jobs=args.jobs, ray=args.ray is not None):
             records.append(rec)
             on_record(rec, len(records), len(tasks))
     (cell,) = summarise(records)
@@ -298,13 +303,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     done = read_trials(out / TRIALS_FILE)  # once: the file holds every finished trial
     resumed = sum(t.key in done for t in tasks)
-    with _bar(args.json) as bar:
+    with cluster(None if args.report_only else args.ray), _bar(args.json) as bar:
         records = sweep(
             tasks,
             out,
             jobs=args.jobs,
             on_record=_tasks_bar(bar, "sweep", len(tasks)),
             report_only=args.report_only,
+            ray=args.ray is not None,
         )
     if not records:
         raise StudioError(f"no finished trials of this sweep in {str(out / TRIALS_FILE)!r}")
@@ -428,8 +434,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         device=args.device,
         time_limit_s=args.time_limit,
         thermal_gain=args.thermal_gain,
+        ray=args.ray is not None,
     )
-    with _bar(args.json) as bar:
+    with cluster(args.ray), _bar(args.json) as bar:
         tasks: dict[str, Any] = {}
 
         def progress(stage: str, done: int, total: int, info: str) -> None:

@@ -83,6 +83,7 @@ class PipelineConfig:
     device: str = "cpu"
     time_limit_s: float | None = None
     thermal_gain: str = "auto"  # of the collected demonstrations (studio/sim/thermal.py)
+    ray: bool = False  # collection and the sweep on the Ray cluster joined (studio/cluster)
 
     def __post_init__(self) -> None:
         if self.thermal_gain not in GAINS:
@@ -140,10 +141,9 @@ class PipelineConfig:
 def collect(cfg: PipelineConfig, progress: Progress) -> int:
     """Record scripted demonstrations until the dataset holds `cfg.episodes`; returns how many
     were added."""
-    from recorder import Recorder, RecorderConfig
     from studio.sim.scenarios import scenario_class
     from studio.sim.scene import WorldConfig
-    from studio.teleop.episode import run_scripted_episode
+    from studio.teleop.episode import record_episodes
 
     have = len(list(cfg.data_dir.glob("*.mcap"))) if cfg.data_dir.is_dir() else 0
     todo = max(0, cfg.episodes - have)
@@ -151,18 +151,18 @@ def collect(cfg: PipelineConfig, progress: Progress) -> int:
     if not todo:
         return 0
     training = scenario_class(cfg.scenario).training_variants
-    recorder = Recorder.create(cfg.data_dir, config=RecorderConfig(on_backlog="block"))
-    with recorder:
-        for i in range(have, cfg.episodes):
-            seed = cfg.seed + i
-            world = WorldConfig(
-                cfg.scenario,
-                seed=seed,
-                variant=training[seed % len(training)],
-                thermal_gain=cfg.thermal_gain,
-            )
-            out = run_scripted_episode(world, recorder=recorder)
-            progress("collect", i + 1, cfg.episodes, "ok" if out.success else "failed")
+    seeds = [cfg.seed + i for i in range(have, cfg.episodes)]
+    worlds = [
+        WorldConfig(
+            cfg.scenario,
+            seed=seed,
+            variant=training[seed % len(training)],
+            thermal_gain=cfg.thermal_gain,
+        )
+        for seed in seeds
+    ]
+    for i, out in enumerate(record_episodes(worlds, cfg.data_dir, ray=cfg.ray), have + 1):
+        progress("collect", i, cfg.episodes, "ok" if out.success else "failed")
     return todo
 
 
@@ -230,6 +230,7 @@ def run_pipeline(
         cfg.report_dir,
         jobs=cfg.jobs,
         on_record=lambda rec, done, total: progress("sweep", done, total, rec["outcome"]),
+        ray=cfg.ray,
     )
     return write_report(records, cfg.report_dir, meta_for(cfg, runs, command))
 

@@ -236,7 +236,8 @@ def _policy_for(run: RunRef) -> Any:
     return _POLICIES[run.run_id]
 
 
-def _init_worker(torch_threads: int = 1) -> None:
+def init_worker(torch_threads: int = 1) -> None:
+    """Settings of a process that runs trials: EGL rendering, `torch_threads` threads."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import torch
@@ -244,11 +245,12 @@ def _init_worker(torch_threads: int = 1) -> None:
     torch.set_num_threads(torch_threads)
 
 
-def execute(task: Task) -> dict[str, Any]:
-    """Run one task in this process; the record written to the results file."""
+def execute(task: Task, policy: Any = None) -> dict[str, Any]:
+    """Run one task in this process (with `policy`, else the run's, loaded once per process);
+    the record written to the results file."""
     from studio.eval.protocol import run_trial
 
-    result = run_trial(task.spec, _policy_for(task.run))
+    result = run_trial(task.spec, policy if policy is not None else _policy_for(task.run))
     return {
         "key": task.key,
         "case": task.spec.case,
@@ -263,20 +265,27 @@ def execute(task: Task) -> dict[str, Any]:
 
 
 def run_tasks(
-    tasks: list[Task], *, jobs: int = 1, torch_threads: int | None = 1
+    tasks: list[Task], *, jobs: int = 1, torch_threads: int | None = 1, ray: bool = False
 ) -> Iterator[dict[str, Any]]:
-    """Records of `tasks` as they finish (in this process when `jobs` is 1). Each process runs
-    torch on `torch_threads` threads (None: leave this process's setting): one policy act is
-    small, and oversubscribed OpenMP threads on shared cores cost more than they give."""
+    """Records of `tasks` as they finish (in this process when `jobs` is 1; as Ray tasks on
+    the cluster joined by `studio.cluster.ray_pool.connect` when `ray`, `jobs` then unused).
+    Each process runs torch on `torch_threads` threads (None: leave this process's setting):
+    one policy act is small, and oversubscribed OpenMP threads on shared cores cost more than
+    they give."""
+    if ray:
+        from studio.cluster.trials import run_tasks as run_on_cluster
+
+        yield from run_on_cluster(tasks)
+        return
     if jobs <= 1:
         if torch_threads is not None:
-            _init_worker(torch_threads)
+            init_worker(torch_threads)
         for t in tasks:
             yield execute(t)
         return
     ctx = multiprocessing.get_context("spawn")  # no fork after torch / EGL initialised
     with ProcessPoolExecutor(
-        jobs, mp_context=ctx, initializer=_init_worker, initargs=(torch_threads or 1,)
+        jobs, mp_context=ctx, initializer=init_worker, initargs=(torch_threads or 1,)
     ) as pool:
         futures = [pool.submit(execute, t) for t in tasks]
         for future in as_completed(futures):  # written as each finishes: a kill loses little
@@ -290,10 +299,12 @@ def run_sweep(
     jobs: int = 1,
     on_record: Callable[[dict[str, Any], int, int], None] | None = None,
     report_only: bool = False,
+    ray: bool = False,
 ) -> list[dict[str, Any]]:
     """Run the tasks not yet in OUT/trials.jsonl, appending each record as it finishes; returns
     the records of all `tasks` (resumed and new), in task order. `report_only` runs nothing and
-    returns the finished ones (a long sweep reported part-way: cells then have smaller N)."""
+    returns the finished ones (a long sweep reported part-way: cells then have smaller N). `ray`:
+    the trials run on the Ray cluster this process joined (`studio.cluster`)."""
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -314,7 +325,7 @@ def run_sweep(
     with path.open("a") as f:
         if torn:  # a kill mid-line: start the next record on its own line
             f.write("\n")
-        for record in run_tasks(todo, jobs=jobs):
+        for record in run_tasks(todo, jobs=jobs, ray=ray):
             f.write(json.dumps(record) + "\n")
             f.flush()
             done[record["key"]] = record

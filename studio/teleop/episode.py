@@ -7,11 +7,13 @@ and `recorder.Recorder` calls; only who moves the master target differs.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from recorder import EpisodeMeta, Recorder
+from recorder import EpisodeMeta, Recorder, RecorderConfig
 from studio import __version__
 from studio.sim.clearance import Clearance
 from studio.sim.guard import scenario_filter
@@ -100,3 +102,19 @@ def run_scripted_episode(
     finally:
         if rig is not None:
             rig.close()
+
+
+def record_episodes(
+    configs: Sequence[WorldConfig], out: str | Path, *, sensors: bool = True, ray: bool = False
+) -> Iterator[EpisodeOutcome]:
+    """The outcomes of recording scripted demonstrations of `configs` into the dataset `out`,
+    in order: here, one after another, or as Ray tasks on the cluster this process joined
+    (`ray`; `studio.cluster.episodes`)."""
+    if ray:
+        from studio.cluster.episodes import collect
+
+        yield from collect(configs, out, sensors=sensors)
+        return
+    with Recorder.create(out, config=RecorderConfig(on_backlog="block")) as recorder:
+        for cfg in configs:
+            yield run_scripted_episode(cfg, recorder=recorder, sensors=sensors)

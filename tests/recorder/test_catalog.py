@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from recorder import CatalogError, Dataset, EpisodeSummary, topics
+from recorder import CatalogError, Dataset, EpisodeSummary, Recorder, topics
+from recorder.synthetic import example_meta, feed_episode
 
 MakeEpisode = Callable[..., EpisodeSummary]
 REPO = Path(__file__).resolve().parents[2]
@@ -155,3 +156,42 @@ def test_an_edited_prompt_survives_a_rebuild_and_leaves_the_recording_untouched(
         ds.rebuild()
         row = ds.catalog.get(ep.episode_id)
     assert row.prompt == "pick up the cold bottle" and row.note == "ok"
+
+
+def test_an_episode_recorded_elsewhere_is_adopted_under_a_new_name_with_its_labels(
+    root: Path, tmp_path: Path, make_episode: MakeEpisode
+) -> None:
+    from mcap.reader import make_reader
+
+    from recorder import RecorderError, sidecar
+    from recorder.files import sidecar_path
+
+    make_episode(seed=1)  # episode_000000 already here, and must stay as it is
+    before = (root / "episode_000000.mcap").read_bytes()
+    elsewhere = tmp_path / "node"
+    with Recorder.create(elsewhere) as rec:  # another node's own folder
+        rec.begin_episode(example_meta(seed=2))
+        feed_episode(rec, 0.3, image_size=(48, 64))
+        summary = rec.save_episode()
+        rec.catalog.set_label(summary.episode_id, "success", note="auto")
+    data = summary.path.read_bytes()
+    with Dataset.open(root) as ds:
+        row = ds.adopt(data, sidecar.read(summary.path))
+        assert (row.episode_id, row.seed, row.label, row.note) == (
+            "episode_000001",
+            2,
+            "success",
+            "auto",
+        )
+        assert (root / "episode_000000.mcap").read_bytes() == before
+        with (root / "episode_000001.mcap").open("rb") as f:  # the file its users' reader reads
+            topics_seen = {c.topic for _, c, _ in make_reader(f).iter_messages()}
+        assert "/slave/joint_commands" in topics_seen and sidecar_path(root / row.path).exists()
+
+        with pytest.raises(RecorderError, match="not a whole Safe-Night episode"):
+            ds.adopt(data[: len(data) // 2])  # cut short in transit
+        assert sorted(p.name for p in root.glob("*.mcap*")) == [
+            "episode_000000.mcap",
+            "episode_000001.mcap",
+        ]  # nothing half-written is left behind
+        assert [r.episode_id for r in ds.catalog.rows()] == ["episode_000000", "episode_000001"]

@@ -1,0 +1,178 @@
+"""The sweep and scripted collection on a real local Ray cluster (two CPUs): the same records and
+report as the local path for the same seeds, a worker killed mid-trial retried with its trial
+written once, episodes adopted into the dataset in order, and the `--ray` option's errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+ray = pytest.importorskip("ray")
+
+from policy.config import preset  # noqa: E402
+from policy.data import SyntheticEpisodes  # noqa: E402
+from policy.train import train  # noqa: E402
+from recorder import Dataset  # noqa: E402
+from studio.cli import main  # noqa: E402
+from studio.cluster.ray_pool import QUIET, WORKER_ENV  # noqa: E402
+from studio.eval.cells import summarise  # noqa: E402
+from studio.eval.sweep import (  # noqa: E402
+    TRIALS_FILE,
+    discover_runs,
+    oracle_run,
+    plan,
+    read_trials,
+    run_sweep,
+)
+
+torch.set_num_threads(1)
+SMOKE_S = 0.1  # closed-loop limit of a learned run's trial: one policy tick
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        object_store_memory=256 * 1024**2,
+        runtime_env={"env_vars": WORKER_ENV},
+        **QUIET,
+    )
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    for v in ("rgb", "rgbt"):
+        cfg = preset("tiny", model={"variant": v, "text_encoder": "hash"}, steps=2)
+        train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), root / v, device="cpu")
+    return root
+
+
+def _records(folder: Path) -> list[dict]:
+    return sorted(read_trials(folder / TRIALS_FILE).values(), key=lambda r: r["key"])
+
+
+def test_a_sweep_on_ray_writes_the_records_and_report_of_the_local_path(cluster, runs, tmp_path):
+    tasks = plan(
+        discover_runs(runs),
+        trials=2,
+        cases=["mirror", "buried"],
+        lightings=["dim"],
+        seed=3,
+        time_limit_s=SMOKE_S,
+    )
+    assert len(tasks) == 16
+    local = run_sweep(tasks, tmp_path / "local")
+    seen: list[str] = []
+    on_ray = run_sweep(
+        tasks, tmp_path / "ray", ray=True, on_record=lambda r, d, n: seen.append(r["key"])
+    )
+    assert sorted(seen) == sorted(t.key for t in tasks)  # each once
+    assert [r["key"] for r in on_ray] == [t.key for t in tasks]
+    assert _records(tmp_path / "ray") == _records(tmp_path / "local")
+    assert summarise(on_ray) == summarise(local)
+
+    again = run_sweep(tasks, tmp_path / "ray", ray=True, on_record=lambda *a: seen.append("x"))
+    assert "x" not in seen  # resumed: nothing ran twice
+    assert [r["key"] for r in again] == [t.key for t in tasks]
+
+
+def _busy_trial_workers() -> list[int]:
+    """PIDs of Ray workers running a trial now (Ray titles a busy worker `ray::<function>`)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if cmdline.startswith(b"ray::run_trial"):
+            pids.append(int(entry.name))
+    return pids
+
+
+def test_a_worker_killed_mid_trial_is_retried_and_its_trial_appears_once(cluster, tmp_path):
+    tasks = plan([oracle_run()], trials=3, cases=["mirror"], lightings=["normal"], seed=11)
+    assert len(tasks) == 6
+    killed: list[int] = []
+
+    def kill_one(record: dict, done: int, total: int) -> None:
+        if killed:
+            return
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not killed:
+            for pid in _busy_trial_workers():
+                os.kill(pid, signal.SIGKILL)  # as a preempted node or the OOM killer would
+                killed.append(pid)
+                break
+            time.sleep(0.05)
+
+    records = run_sweep(tasks, tmp_path / "ray", ray=True, on_record=kill_one)
+    assert killed, "no trial was running to kill"
+    lines = (tmp_path / "ray" / TRIALS_FILE).read_text().splitlines()
+    assert sorted(json.loads(line)["key"] for line in lines) == sorted(t.key for t in tasks)
+    local = run_sweep(tasks, tmp_path / "local", jobs=2)
+    assert _records(tmp_path / "ray") == _records(tmp_path / "local")
+    assert summarise(records) == summarise(local)
+
+
+def test_collection_on_ray_adopts_the_episodes_in_the_order_asked(cluster, tmp_path, capsys):
+    argv = ["collect", "--scenario", "mirror", "--episodes", "3", "--seed", "4", "--no-sensors"]
+    assert main([*argv, "--out", str(tmp_path / "local"), "--json"]) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--out", str(tmp_path / "ray"), "--ray", "local", "--json"]) == 0
+    on_ray = json.loads(capsys.readouterr().out)
+    assert on_ray == {**local, "out": str(tmp_path / "ray")}
+    rows = {}
+    for name in ("local", "ray"):
+        with Dataset.open(tmp_path / name) as ds:
+            found, attention = ds.episodes()
+            assert not attention
+            rows[name] = [(r.episode_id, r.seed, r.prompt, r.label, r.messages) for r in found]
+    assert rows["ray"] == rows["local"]
+    assert [seed for _, seed, *_ in rows["ray"]] == [4, 5, 6]
+
+    # more episodes go after the ones there, never over them
+    before = (tmp_path / "ray" / "episode_000000.mcap").read_bytes()
+    more = ["collect", "--scenario", "mirror", "--episodes", "1", "--seed", "9", "--no-sensors"]
+    assert main([*more, "--out", str(tmp_path / "ray"), "--ray", "local", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episode_ids"] == ["episode_000003"]
+    assert (tmp_path / "ray" / "episode_000000.mcap").read_bytes() == before
+
+
+@pytest.mark.parametrize("address", ["nowhere", "host:port", ":6379"])
+def test_a_bad_ray_address_is_refused_in_one_line(address, tmp_path, capsys):
+    argv = ["eval-sweep", "--oracle", "--out", str(tmp_path), "--trials", "1", "--ray", address]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"--ray {address!r}" in err and "auto, local or HOST:PORT" in err
+    assert not (tmp_path / TRIALS_FILE).exists()
+
+
+def test_the_local_path_never_imports_ray(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from studio.cli import main\n"
+        f"argv = ['eval-sweep', '--oracle', '--out', {str(tmp_path)!r}, '--cases', 'mirror',\n"
+        "        '--lightings', 'normal', '--filters', 'on', '--trials', '1',\n"
+        "        '--time-limit', '0.05', '--json']\n"
+        "assert main(argv) == 0\n"
+        "assert 'ray' not in sys.modules, 'the local sweep imported Ray'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / TRIALS_FILE).exists()
