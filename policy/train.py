@@ -80,6 +80,20 @@ def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
     return dist.get_rank(), world, device
 
 
+def _replica_spread(model: torch.nn.Module) -> float:
+    """The largest difference between the ranks' copies of any weight (0 when DDP kept them
+    in step, as it must: every rank applies the same averaged gradients)."""
+    import torch.distributed as dist
+
+    flat = torch.cat([p.detach().reshape(-1).float() for p in model.parameters()])
+    copies = [torch.empty_like(flat) for _ in range(dist.get_world_size())]
+    dist.all_gather(copies, flat)  # on the weights' device: gloo on a CPU, NCCL on GPUs
+    spread = max(float((c - flat).abs().max()) for c in copies)
+    if spread > 0:
+        log.warning("DDP replicas differ by up to %.3g after training", spread)
+    return spread
+
+
 @contextlib.contextmanager
 def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
@@ -291,6 +305,9 @@ def train(
                 saved_step = step
         if rank == 0 and step != saved_step:
             checkpoint(step)
-    emit({"event": "stopped" if step < cfg.steps else "done", "step": step})
+    end: Event = {"event": "stopped" if step < cfg.steps else "done", "step": step}
+    if world > 1:
+        end["replica_spread"] = _replica_spread(model)
+    emit(end)
     paths = checkpoint_paths(run_dir)
     return paths[-1] if paths else run_dir
