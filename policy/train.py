@@ -80,6 +80,20 @@ def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
     return dist.get_rank(), world, device
 
 
+def _stop_agreed(stop: threading.Event, world: int, device: torch.device) -> bool:
+    """Whether to stop before the next step. Under DDP every rank must take the same number of
+    steps (a rank that leaves the loop alone leaves the others waiting in their gradient
+    all-reduce), so a stop asked of any rank (SIGTERM reaches them at different moments) is
+    agreed by all before the step."""
+    if world == 1:
+        return stop.is_set()
+    import torch.distributed as dist
+
+    flag = torch.tensor([float(stop.is_set())], device=device)
+    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+    return bool(flag.item())
+
+
 def _replica_spread(model: torch.nn.Module) -> float:
     """The largest difference between the ranks' copies of any weight (0 when DDP kept them
     in step, as it must: every rank applies the same averaged gradients)."""
@@ -254,7 +268,7 @@ def train(
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
     step = saved_step = start
     with _sigterm_sets(stop):
-        while step < cfg.steps and not stop.is_set():
+        while step < cfg.steps and not _stop_agreed(stop, world, dev):
             opt.zero_grad(set_to_none=True)
             for micro in range(cfg.grad_accum):
                 key = [cfg.seed, step, micro, rank]

@@ -7,6 +7,7 @@ A finished run (any run folder with a checkpoint) appears in the Replay tab's ch
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -54,6 +55,14 @@ class TrainTab:
             hi=MAX_STEPS,
             notify=lambda t, m, c: self.state.notify(t, m, client_id=c),
         )
+        # DDP over this machine's processes (torchrun); more than its cores only slows it down
+        self.processes = CheckedNumber(
+            gui.add_number("Processes", initial_value=1, step=1),
+            what="Processes",
+            lo=1,
+            hi=max(1, os.cpu_count() or 1),
+            notify=lambda t, m, c: self.state.notify(t, m, client_id=c),
+        )
         self.name = gui.add_text("Run name", initial_value="run1")
         self.plan = gui.add_markdown(self._plan_text())
         self.start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
@@ -75,6 +84,7 @@ class TrainTab:
             f"Next run **{plain(self.name.value)}**: episodes {self.labels.value}, scenario "
             f"{self.scenario.value}, {self.variant.value}, {self.preset.value}, "
             f"{self.steps.value} steps"
+            + (f" on {self.processes.value} processes (DDP)" if self.processes.value > 1 else "")
         )
 
     def _wire(self) -> None:
@@ -84,6 +94,7 @@ class TrainTab:
             self.variant,
             self.preset,
             self.steps.handle,
+            self.processes.handle,
             self.name,
         )
         for handle in inputs:
@@ -116,6 +127,7 @@ class TrainTab:
                 self.variant.value,
                 self.preset.value,
                 self.steps.value,
+                self.processes.value,
             )
             self.start.disabled = True
             self.worker.submit(
@@ -135,6 +147,7 @@ class TrainTab:
         variant: str,
         preset: str,
         steps: int,
+        processes: int = 1,
     ) -> None:
         """(worker) pick the episodes into RUN_DIR/data and start the child."""
         try:
@@ -148,7 +161,12 @@ class TrainTab:
                 )
             n = select_episodes(rows, self.data.episodes, run_dir / "data")
             self.run = TrainingRun(
-                run_dir / "data", run_dir, variant=variant, preset=preset, steps=steps
+                run_dir / "data",
+                run_dir,
+                variant=variant,
+                preset=preset,
+                steps=steps,
+                processes=processes,
             )
             self._reported = False
             self.cancel.disabled = False

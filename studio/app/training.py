@@ -3,8 +3,9 @@
 The episodes picked in the Train tab are hard-linked (copied across file systems) into
 `RUN_DIR/data/`, each with a label sidecar that keeps its trim and marks it unlabelled, so the
 trainer's rule ("success, or all when none is labelled") trains on exactly the picked ones.
-Cancel sends SIGTERM (the trainer checkpoints and prints `stopped`); server exit does the same
-and kills a child that does not stop within `STOP_TIMEOUT_S`.
+Cancel sends SIGTERM (the trainer checkpoints and prints `stopped`; under torchrun the agent
+passes it to every rank, which agree on the step to stop at); server exit does the same and
+kills a child that does not stop within `STOP_TIMEOUT_S`.
 """
 
 from __future__ import annotations
@@ -56,12 +57,29 @@ class TrainingProgress:
 class TrainingRun:
     """One `safenight train` child; `progress` is updated by its reader thread."""
 
-    def __init__(self, data_dir: Path, run_dir: Path, *, variant: str, preset: str, steps: int):
+    def __init__(
+        self,
+        data_dir: Path,
+        run_dir: Path,
+        *,
+        variant: str,
+        preset: str,
+        steps: int,
+        processes: int = 1,
+    ):
         self.run_dir = run_dir
         self.progress = TrainingProgress(steps=steps)
         self._lock = threading.Lock()
+        # several processes: torchrun's DDP on this machine (policy/train.py), its rank 0 prints
+        launcher: tuple[str, ...] = (sys.executable, "-m", "studio.cli")
+        if processes > 1:
+            launcher = (
+                *(sys.executable, "-m", "torch.distributed.run", "--standalone"),
+                *("--nproc_per_node", str(processes), "-m", "studio.cli"),
+            )
         cmd = [
-            *(sys.executable, "-m", "studio.cli", "train", str(data_dir)),
+            *launcher,
+            *("train", str(data_dir)),
             *("--variant", variant, "--preset", preset, "--steps", str(steps)),
             *("--out", str(run_dir), "--device", "cpu"),
         ]

@@ -18,6 +18,7 @@ BENCHES: dict[str, str] = {
     "record": "studio.bench.record:bench_record",
     "policy": "studio.bench.policy:bench_policy",
     "studio": "studio.bench.studio:bench_studio",
+    "sweep": "studio.bench.sweep:bench_sweep",
 }
 
 
