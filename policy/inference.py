@@ -69,7 +69,8 @@ def load_checkpoint(run_dir: str | Path) -> dict[str, Any]:
     try:
         ckpt = torch.load(paths[-1], map_location="cpu", weights_only=True)
     except Exception as exc:  # a truncated or foreign file
-        raise PolicyError(f"cannot read checkpoint {str(paths[-1])!r}: {exc}") from exc
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise PolicyError(f"cannot read checkpoint {str(paths[-1])!r}: {first}") from exc
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise PolicyError(f"{str(paths[-1])!r} is not a policy checkpoint of format {FORMAT}")
     return ckpt

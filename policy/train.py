@@ -94,15 +94,34 @@ def _stop_agreed(stop: threading.Event, world: int, device: torch.device) -> boo
     return bool(flag.item())
 
 
-def _replica_spread(model: torch.nn.Module) -> float:
-    """The largest difference between the ranks' copies of any weight (0 when DDP kept them
-    in step, as it must: every rank applies the same averaged gradients)."""
+def _check_same_start(start: int, device: torch.device) -> None:
+    """Every rank resumes at the same step, or none starts: a rank whose --out folder is not the
+    one rank 0 resumed from would take another number of steps, and the ranks' collectives
+    would no longer pair up."""
     import torch.distributed as dist
 
-    flat = torch.cat([p.detach().reshape(-1).float() for p in model.parameters()])
-    copies = [torch.empty_like(flat) for _ in range(dist.get_world_size())]
-    dist.all_gather(copies, flat)  # on the weights' device: gloo on a CPU, NCCL on GPUs
-    spread = max(float((c - flat).abs().max()) for c in copies)
+    lo = torch.tensor([float(start)], device=device)
+    hi = lo.clone()
+    dist.all_reduce(lo, op=dist.ReduceOp.MIN)
+    dist.all_reduce(hi, op=dist.ReduceOp.MAX)
+    if lo.item() != hi.item():
+        raise PolicyError(
+            f"the ranks would resume at steps {int(lo.item())} to {int(hi.item())}: under "
+            "torchrun on several nodes, --out must be a folder every node reaches"
+        )
+
+
+def _replica_spread(model: VLAModel) -> float:
+    """The largest difference between the ranks' copies of any trained weight (0 when DDP kept
+    them in step, as it must: every rank applies the same averaged gradients). Element-wise
+    MAX and MIN all-reduces: two copies of the weights, whatever the number of ranks."""
+    import torch.distributed as dist
+
+    flat = torch.cat([p.detach().reshape(-1).float() for p in model.trainable_parameters()])
+    hi, lo = flat.clone(), flat.clone()
+    dist.all_reduce(hi, op=dist.ReduceOp.MAX)
+    dist.all_reduce(lo, op=dist.ReduceOp.MIN)
+    spread = float((hi - lo).max())
     if spread > 0:
         log.warning("DDP replicas differ by up to %.3g after training", spread)
     return spread
@@ -159,8 +178,13 @@ def train(
     device: str = "auto",
     on_event: Callable[[Event], None] | None = None,
     stop: threading.Event | None = None,
+    init_from: str | Path | None = None,
 ) -> Path:
-    """Train (or resume) the run in `run_dir`; returns the newest checkpoint's path."""
+    """Train (or resume) the run in `run_dir`; returns the newest checkpoint's path.
+
+    `init_from`: a run whose newest weights, prompt cache and normalisers a new run starts from
+    (fine-tuning it further, e.g. on corrections); its model config must be `config`'s. The
+    optimiser and schedule start afresh. Ignored when `run_dir` already holds a run (resumed)."""
     gain = getattr(source, "thermal_gain", "auto")  # recorded with the episodes: kept with the run
     if gain != config.model.thermal_gain:
         config = dataclasses.replace(
@@ -186,18 +210,32 @@ def train(
                 "resume it with the run's settings, or pass a new --out"
             )
 
+    start_from = resume
+    if resume is None and init_from is not None:
+        start_from = load_checkpoint(init_from)
+        saved = dataclasses.asdict(RunConfig.from_dict(start_from["config"]).model)
+        given = dataclasses.asdict(mcfg)
+        differ = [f"model.{k}: run {saved.get(k)!r}, given {v!r}" for k, v in given.items()]
+        differ = [d for d, k in zip(differ, given, strict=True) if saved.get(k) != given[k]]
+        if differ:
+            raise PolicyError(
+                f"cannot start from {str(init_from)!r}: another model ({'; '.join(differ)})"
+            )
+
     torch.manual_seed(cfg.seed)
     model = VLAModel(mcfg)
-    if resume is not None:
-        load_model_state(model, resume["model"], repr(str(run_dir)))
-        prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim, resume["prompts"])
-        state_norm, action_norm = (Normalizer(**resume[k]) for k in ("state_norm", "action_norm"))
+    if start_from is not None:
+        load_model_state(model, start_from["model"], repr(str(init_from or run_dir)))
+        prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim, start_from["prompts"])
+        state_norm, action_norm = (
+            Normalizer(**start_from[k]) for k in ("state_norm", "action_norm")
+        )
     else:
         prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim)
         low = source.low_dim()
         state_norm, action_norm = Normalizer.fit(low.states), Normalizer.fit(low.actions)
     prompts.add(source.prompts())
-    if mcfg.prompt_center and resume is None:
+    if mcfg.prompt_center and start_from is None:
         model.text_mean.copy_(prompts.get(source.prompts()).mean(dim=0))
     model.to(dev).train()
     params = model.trainable_parameters()
@@ -209,6 +247,8 @@ def train(
         opt.load_state_dict(resume["optimizer"])
         sched.load_state_dict(resume["scheduler"])
     start = int(resume["step"]) if resume is not None else 0
+    if world > 1:
+        _check_same_start(start, dev)
 
     amp = cfg.mixed_precision and dev.type == "cuda" and torch.cuda.is_bf16_supported()
     if cfg.mixed_precision and dev.type == "cuda":

@@ -55,7 +55,10 @@ class Dataset:
         """Add a finished episode recorded elsewhere (on another node of a cluster), given its
         file's bytes and labels, under the next free name: never over an existing episode. A
         file that is not a whole episode is refused and nothing is left behind."""
-        part, fd = files.claim_part(self.root)
+        try:
+            part, fd = files.claim_part(self.root)
+        except OSError as exc:
+            raise RecorderError(f"cannot add an episode to {str(self.root)!r} ({exc})") from None
         try:
             with open(fd, "wb", closefd=True) as f:
                 f.write(data)
@@ -68,6 +71,9 @@ class Dataset:
                     f"({info.problem or info.foreign})"
                 )
             path = files.publish(part)
+        except OSError as exc:  # a full disk, a lost mount
+            part.unlink(missing_ok=True)
+            raise RecorderError(f"cannot add an episode to {str(self.root)!r} ({exc})") from None
         except BaseException:
             part.unlink(missing_ok=True)
             raise

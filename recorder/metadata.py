@@ -50,6 +50,7 @@ class EpisodeMeta:
     layout: str = ""
     thermal_gain: str = "auto"  # episodes recorded before the field existed: "auto"
     time_origin_ns: int | None = None
+    corrects: str = ""  # a correction episode: the rollout it corrects (checkpoint, seed, time)
 
     def __post_init__(self) -> None:
         if not self.scenario:
@@ -106,6 +107,7 @@ class EpisodeMeta:
             end_effector=rec.get("end_effector", ""),
             variant=rec.get("variant", ""),
             checkpoint=rec.get("checkpoint", ""),
+            corrects=rec.get("corrects", ""),
             software_version=rec.get("software_version", ""),
             start_time=rec.get("start_time", ""),
             initial_objects=json.loads(rec.get("initial_objects", "{}") or "{}"),

@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "studio.commands.collect",
     "studio.commands.train",
     "studio.commands.eval",
+    "studio.commands.improve",
 )
 
 

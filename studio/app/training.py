@@ -10,6 +10,7 @@ kills a child that does not stop within `STOP_TIMEOUT_S`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -28,6 +29,7 @@ from recorder.catalog import EpisodeRow
 
 log = logging.getLogger(__name__)
 STOP_TIMEOUT_S = 20.0
+TORCHRUN_GRACE_S = 30.0  # torchrun's wait for its ranks after passing them a SIGTERM
 
 
 def select_episodes(rows: Sequence[EpisodeRow], source: Path, out: Path) -> int:
@@ -68,6 +70,7 @@ class TrainingRun:
         processes: int = 1,
     ):
         self.run_dir = run_dir
+        self.processes = processes
         self.progress = TrainingProgress(steps=steps)
         self._lock = threading.Lock()
         # several processes: torchrun's DDP on this machine (policy/train.py), its rank 0 prints
@@ -135,15 +138,43 @@ class TrainingRun:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
 
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
+    def stop(self, timeout_s: float | None = None) -> None:
+        """Cancel and wait; kill the child (and under torchrun its ranks, which run in sessions
+        of their own) if it has not stopped in `timeout_s` (default: `STOP_TIMEOUT_S`, plus
+        the 30 s torchrun gives its ranks before it kills them itself)."""
+        if timeout_s is None:
+            timeout_s = STOP_TIMEOUT_S + (TORCHRUN_GRACE_S if self.processes > 1 else 0.0)
         self.cancel()
         try:
             self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             log.warning("training child %s did not stop; killing it", self.proc.pid)
+            ranks = _descendants(self.proc.pid)  # alive now: their ids are not reused yet
             self.proc.kill()
+            for pid in ranks:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
             self.proc.wait()
         self._reader.join(timeout=5)
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below `pid` (Linux /proc), children first."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        parents[int(entry.name)] = int(stat.rpartition(")")[2].split()[1])
+    found, frontier = [], [pid]
+    while frontier:
+        kids = [p for p, parent in parents.items() if parent in frontier]
+        found += kids
+        frontier = kids
+    return found
 
 
 def _parse(line: str) -> dict[str, Any] | None:

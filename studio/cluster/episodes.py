@@ -4,8 +4,8 @@ its own, and returns the finished file's bytes and labels; the driver adopts the
 dataset (`recorder.Dataset.adopt`) in the order the episodes were asked for, so a dataset
 collected on a cluster lists its episodes as the local one does.
 
-An episode asks for one CPU and `EPISODE_MEMORY`; its physics and its renderer run on two
-threads of that process, as they do locally.
+An episode asks for one CPU and 2 GiB (`EPISODE_RESOURCES`); its physics and its renderer run
+on two threads of that process, as they do locally.
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ def collect(
 ) -> Iterator[EpisodeOutcome]:
     """Record `configs` on the cluster `studio.cluster.ray_pool.connect` joined into the
     dataset `out`; yields each outcome, with its id in `out`, in the order of `configs`.
-    Episodes that finish early wait in memory for those before them (a few per worker)."""
+    Episodes that finish early wait in memory for those before them: at most the tasks in
+    flight (twice the cluster's CPUs, `ray_pool.stream`)."""
     from recorder import Dataset
 
     waiting: dict[int, tuple[Any, bytes, Any]] = {}

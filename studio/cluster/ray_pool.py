@@ -11,6 +11,8 @@ number of attempts, so nothing is written twice.
 from __future__ import annotations
 
 import logging
+import os
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
@@ -25,7 +27,7 @@ ADDRESS_HELP = (
     "HOST:PORT of its head (docs/scale-out.md)"
 )
 GIB = 1024**3
-# The simulator renders offscreen through EGL on every node, as it does here.
+# The simulator renders offscreen through EGL on every node unless the driver asks otherwise.
 WORKER_ENV = {"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
 # Ray's own INFO lines and the workers' output stay in the session's logs, not on the terminal
 # the progress bar draws on.
@@ -60,6 +62,23 @@ def check_address(address: str) -> str:
     raise StudioError(f"--ray {address!r}: accepted: auto, local or HOST:PORT (e.g. 10.0.0.5:6379)")
 
 
+def _reachable(address: str, timeout_s: float = 5.0) -> None:
+    """StudioError unless something listens at HOST:PORT (Ray itself retries for minutes)."""
+    host, _, port = address.rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise StudioError(
+            f"--ray {address!r}: no Ray head answers there ({exc.strerror or exc}); start one "
+            "with `ray start --head`, or pass --ray local"
+        ) from None
+
+
+def _worker_env() -> dict[str, str]:
+    """The driver's rendering settings for the workers (EGL unless the driver set another)."""
+    return {k: os.environ.get(k, v) for k, v in WORKER_ENV.items()}
+
+
 @contextmanager
 def connect(address: str, *, num_cpus: int | None = None) -> Iterator[None]:
     """Join (or, for `local`, start) the cluster for the duration of the block. A Ray session
@@ -69,10 +88,13 @@ def connect(address: str, *, num_cpus: int | None = None) -> Iterator[None]:
     if ray.is_initialized():
         yield
         return
-    runtime_env = {"env_vars": WORKER_ENV}
+    if address not in ("auto", "local"):
+        _reachable(address)
+    runtime_env = {"env_vars": _worker_env()}
     try:
-        if address == "local":
+        if address == "local":  # a new cluster, never one this node joined (RAY_ADDRESS)
             ray.init(
+                address="local",
                 num_cpus=num_cpus,
                 include_dashboard=False,
                 runtime_env=runtime_env,
@@ -98,19 +120,43 @@ def cluster(address: str | None) -> AbstractContextManager[None]:
     return nullcontext() if address is None else connect(address)
 
 
+def _in_flight() -> int:
+    """How many tasks to keep submitted: twice the cluster's CPUs, so every worker has the next
+    one ready while finished results are collected (and not all results pile up at once)."""
+    import ray
+
+    return max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+
+
+def _user_error(exc: BaseException) -> BaseException | None:
+    """The error a task raised itself if it is one the CLI reports in a line, else None."""
+    from policy.config import PolicyError
+    from policy.safety.errors import SafetyError
+    from recorder.errors import RecorderError
+
+    cause = getattr(exc, "cause", None)
+    one_line = (StudioError, RecorderError, PolicyError, SafetyError)
+    return cause if isinstance(cause, one_line) else None
+
+
 def stream(
     fn: Callable[..., Any],
     calls: Sequence[tuple[Any, ...]],
     resources: Resources = Resources(),
+    *,
+    in_flight: int | None = None,
 ) -> Iterator[tuple[int, Any]]:
     """(index into `calls`, result) for each `fn(*call)` run as a Ray task, as they finish.
 
-    Object references among a call's arguments reach `fn` as their values (Ray resolves them:
-    a checkpoint put once is fetched once per node). Closing the iterator early cancels the
-    tasks not yet finished.
+    At most `in_flight` tasks are submitted at a time (default: twice the cluster's CPUs), and
+    a result leaves the object store once it is yielded, so neither the store nor the driver
+    holds a whole sweep's results. Object references among a call's arguments reach `fn` as
+    their values (a checkpoint put once is fetched once per node). An error the task raised
+    itself comes back as that error; Ray's own failures (a worker dead past its retries, a lost
+    node) as one StudioError. Closing the iterator early cancels the tasks not yet finished.
     """
     ray = _ray()
-    from ray.exceptions import WorkerCrashedError
+    from ray.exceptions import RayError, RayTaskError, WorkerCrashedError
 
     remote = ray.remote(fn).options(
         num_cpus=resources.num_cpus,
@@ -119,21 +165,46 @@ def stream(
         max_retries=resources.max_retries,
         retry_exceptions=False,
     )
-    index = {remote.remote(*call): i for i, call in enumerate(calls)}
-    pending = list(index)
+    limit = in_flight or _in_flight()
+    index: dict[Any, int] = {}
+    nxt = 0
+
+    def top_up() -> None:
+        nonlocal nxt
+        while len(index) < limit and nxt < len(calls):
+            index[remote.remote(*calls[nxt])] = nxt
+            nxt += 1
+
     try:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                try:
-                    result = ray.get(ref)
-                except WorkerCrashedError:
-                    raise StudioError(
-                        f"a Ray task's worker died {resources.max_retries + 1} times running "
-                        f"call {index[ref]} of {len(calls)}; see the node's logs "
-                        "(/tmp/ray/session_latest/logs)"
-                    ) from None
-                yield index[ref], result
+        top_up()
+        while index:
+            (ref,), _ = ray.wait(list(index), num_returns=1)
+            i = index.pop(ref)
+            try:
+                result = ray.get(ref)
+            except RayTaskError as exc:
+                user = _user_error(exc)
+                if user is not None:
+                    raise user from None
+                raise StudioError(
+                    f"call {i} of {len(calls)} failed on the cluster: "
+                    f"{type(exc.cause).__name__}: {str(exc.cause).splitlines()[0][:300]}"
+                ) from None
+            except WorkerCrashedError:
+                raise StudioError(
+                    f"a Ray task's worker died {resources.max_retries + 1} times running "
+                    f"call {i} of {len(calls)}; see the node's logs "
+                    "(/tmp/ray/session_latest/logs)"
+                ) from None
+            except RayError as exc:  # a lost node or object, Ray's memory monitor
+                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+                raise StudioError(
+                    f"call {i} of {len(calls)} failed on the cluster ({type(exc).__name__}: "
+                    f"{first})"
+                ) from None
+            del ref  # its result may leave the object store
+            top_up()
+            yield i, result
     finally:
-        for ref in pending:
+        for ref in index:
             ray.cancel(ref)

@@ -3,8 +3,8 @@ writes locally, streamed back to the driver, which appends them to trials.jsonl 
 
 Each run's checkpoint file (the one the sweep names, not whatever is newest on a node) is read
 once by the driver and put in Ray's object store; a worker writes it into a folder of its own
-the first time it meets the run, loads the policy and keeps it for that run's later trials.
-A trial asks for one CPU and `TRIAL_MEMORY` of memory.
+the first time it meets the run, loads the policy and keeps it (the newest `KEEP_POLICIES`
+runs) for that run's later trials. A trial asks for one CPU and 1.5 GiB (`TRIAL_RESOURCES`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ TRIAL_RESOURCES = Resources(num_cpus=1.0, memory_bytes=int(1.5 * GIB))
 
 
 def _load_shipped(task: Task, checkpoint: np.ndarray) -> Any:
+    from policy.config import PolicyError
     from policy.inference import CHECKPOINT_DIR, Policy
 
     folder = Path(tempfile.mkdtemp(prefix="safenight-run-"))
@@ -34,11 +35,14 @@ def _load_shipped(task: Task, checkpoint: np.ndarray) -> Any:
         (folder / CHECKPOINT_DIR).mkdir()
         (folder / CHECKPOINT_DIR / task.run.checkpoint).write_bytes(checkpoint.tobytes())
         return Policy.load(folder, variant=task.run.variant)
+    except PolicyError as exc:  # named by the driver's path, which the user knows
+        raise PolicyError(str(exc).replace(str(folder), task.run.path)) from None
     finally:
         shutil.rmtree(folder, ignore_errors=True)  # the policy is in memory now
 
 
-_POLICIES: dict[str, Any] = {}  # this worker's, by run id
+_POLICIES: dict[str, Any] = {}  # this worker's, by run id, oldest first
+KEEP_POLICIES = 2  # the sweep's tasks go run by run within a case: a worker rarely reloads
 _READY = [False]
 
 
@@ -50,6 +54,8 @@ def run_trial(task: Task, checkpoint: np.ndarray | None) -> dict[str, Any]:
     if checkpoint is None:  # the oracle
         return sweep.execute(task)
     if task.run.run_id not in _POLICIES:
+        while len(_POLICIES) >= KEEP_POLICIES:  # a sweep meets every run; keep the newest few
+            _POLICIES.pop(next(iter(_POLICIES)))
         _POLICIES[task.run.run_id] = _load_shipped(task, checkpoint)
     return sweep.execute(task, _POLICIES[task.run.run_id])
 

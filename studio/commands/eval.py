@@ -170,7 +170,7 @@ def _check_jobs(args: argparse.Namespace) -> None:
 
 
 @contextmanager
-def _bar(quiet: bool) -> Iterator[Any]:
+def progress_bar(quiet: bool) -> Iterator[Any]:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -190,6 +190,18 @@ def _bar(quiet: bool) -> Iterator[Any]:
         transient=quiet,
     ) as bar:
         yield bar
+
+
+def stage_progress(bar: Any) -> Any:
+    """A `(stage, done, total, info)` callback drawing one bar per stage as stages start."""
+    tasks: dict[str, Any] = {}
+
+    def progress(stage: str, done: int, total: int, info: str) -> None:
+        if stage not in tasks:
+            tasks[stage] = bar.add_task(stage, total=total, info="")
+        bar.update(tasks[stage], completed=done, total=total, info=info)
+
+    return progress
 
 
 def _tasks_bar(bar: Any, description: str, total: int) -> Any:
@@ -230,7 +242,7 @@ def run_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         time_limit_s=args.time_limit,
     )
-    with cluster(args.ray), _bar(args.json) as bar:
+    with cluster(args.ray), progress_bar(args.json) as bar:
         on_record = _tasks_bar(bar, f"eval {case}", len(tasks))
         records = []
         for rec in run_tasks(tasks, jobs=args.jobs, ray=args.ray is not None):
@@ -303,7 +315,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     done = read_trials(out / TRIALS_FILE)  # once: the file holds every finished trial
     resumed = sum(t.key in done for t in tasks)
-    with cluster(None if args.report_only else args.ray), _bar(args.json) as bar:
+    with cluster(None if args.report_only else args.ray), progress_bar(args.json) as bar:
         records = sweep(
             tasks,
             out,
@@ -360,7 +372,7 @@ def run_sweep(args: argparse.Namespace) -> int:
 def run_attention(args: argparse.Namespace) -> int:
     from studio.eval.attention import run_attention as ablate
 
-    with _bar(args.json) as bar:
+    with progress_bar(args.json) as bar:
         task = bar.add_task("attention", total=args.episodes, info="")
         summary = ablate(
             args.checkpoint,
@@ -386,7 +398,7 @@ def run_reliance(args: argparse.Namespace) -> int:
     from studio.eval.reliance import load_policy, run_view_reliance
 
     policy = load_policy(args.checkpoint, args.case, trials=args.trials, lighting=args.lighting)
-    with _bar(args.json) as bar:
+    with progress_bar(args.json) as bar:
         task = bar.add_task("observations", total=args.trials, info="")
         out = run_view_reliance(
             args.checkpoint,
@@ -436,15 +448,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
         thermal_gain=args.thermal_gain,
         ray=args.ray is not None,
     )
-    with cluster(args.ray), _bar(args.json) as bar:
-        tasks: dict[str, Any] = {}
-
-        def progress(stage: str, done: int, total: int, info: str) -> None:
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(stage, total=total, info="")
-            bar.update(tasks[stage], completed=done, total=total, info=info)
-
-        doc = run_pipeline(cfg, progress, command=_command_line())
+    with cluster(args.ray), progress_bar(args.json) as bar:
+        doc = run_pipeline(cfg, stage_progress(bar), command=_command_line())
     _write_docs(args.docs, cfg.report_dir)
     summary = {
         "out": str(cfg.out_dir),

@@ -144,6 +144,12 @@ class Rollout:
     def t_ns(self) -> int:
         return self.step_index * STEP_NS
 
+    @property
+    def q_command(self) -> np.ndarray | None:
+        """The slave's last joint set point (None before the first tick): where an operator
+        taking over continues from."""
+        return None if self._q_cmd is None else self._q_cmd.copy()
+
     def close(self) -> None:
         self.rig.close()
 

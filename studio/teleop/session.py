@@ -47,12 +47,19 @@ class TeleopSession:
         *,
         sink: TeleopSink | None = None,
         sensors: SensorRig | RenderThread | None = None,
+        start_q: np.ndarray | None = None,
     ):
+        """`start_q`: the slave's joint set point to take over from (a policy rollout's, when an
+        operator takes control mid-way); the master is placed there and the slave's commands
+        continue from it, so neither jumps. Default: the home pose of a fresh world."""
         self.world = world
         self.sink = sink
         self.sensors = sensors
-        self.master = MasterFollower(end_effector(world.scenario.end_effector), world.home_q)
-        self.bridge = MasterSlaveBridge(world.home_q)
+        q0 = world.home_q if start_q is None else np.asarray(start_q, dtype=float)
+        self.master = MasterFollower(end_effector(world.scenario.end_effector), q0)
+        self.bridge = MasterSlaveBridge(q0)
+        if start_q is not None:
+            world.set_master(q0)
         self.step_index = 0
         self.last_frames: Frames | None = None
         self._label_pose: np.ndarray | None = None

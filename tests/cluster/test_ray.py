@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -161,7 +162,6 @@ def test_a_bad_ray_address_is_refused_in_one_line(address, tmp_path, capsys):
 
 
 def test_the_local_path_never_imports_ray(tmp_path):
-    import subprocess
     import sys
 
     code = (
@@ -176,3 +176,51 @@ def test_the_local_path_never_imports_ray(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     assert (tmp_path / TRIALS_FILE).exists()
+
+
+def test_episodes_that_finish_out_of_order_are_adopted_in_the_order_asked(cluster, tmp_path):
+    from studio.cluster.episodes import collect
+    from studio.sim.scene import WorldConfig
+
+    # the long hot/cold episode goes first; the two short mirror ones finish before it
+    configs = [WorldConfig("hot_cold", seed=4), WorldConfig("mirror", seed=1)]
+    configs.append(WorldConfig("mirror", seed=2))
+    outcomes = list(collect(configs, tmp_path, sensors=False))
+    assert [o.episode_id for o in outcomes] == [f"episode_{i:06d}" for i in range(3)]
+    with Dataset.open(tmp_path) as ds:
+        rows, _ = ds.episodes()
+    assert [(r.scenario, r.seed) for r in rows] == [("hot_cold", 4), ("mirror", 1), ("mirror", 2)]
+
+
+def test_an_error_a_trial_raises_on_a_worker_is_reported_in_one_line(cluster, tmp_path, capsys):
+    run = tmp_path / "runs" / "rgb"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"model": {"variant": "rgb"}}))
+    (run / "checkpoints" / "step_0000001.pt").write_bytes(b"not a checkpoint")
+    argv = ["eval-sweep", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "report")]
+    argv += ["--cases", "mirror", "--lightings", "normal", "--filters", "on", "--trials", "1"]
+    assert main([*argv, "--ray", "local", "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"cannot read checkpoint '{run}/checkpoints/step_0000001.pt'" in err, err
+
+
+def _safenight(*args: str) -> subprocess.CompletedProcess:
+    import sys
+
+    cmd = [sys.executable, "-m", "studio.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+def test_ray_local_starts_a_cluster_of_its_own_and_an_unreachable_head_is_refused(tmp_path):
+    argv = ["eval-sweep", "--oracle", "--cases", "mirror", "--lightings", "normal"]
+    argv += ["--filters", "on", "--trials", "2", "--time-limit", "0.05", "--json"]
+    done = _safenight(*argv, "--out", str(tmp_path / "a"), "--ray", "local")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout)["ran"] == 2
+
+    t0 = time.monotonic()
+    done = _safenight(*argv, "--out", str(tmp_path / "b"), "--ray", "127.0.0.1:1")
+    assert done.returncode == 2 and time.monotonic() - t0 < 60
+    (line,) = done.stderr.strip().splitlines()
+    assert "--ray '127.0.0.1:1': no Ray head answers there" in line

@@ -18,11 +18,14 @@ class BuriedExpert(ScriptedOperator):
     scenario = "buried"
 
     def plan(self, start: np.ndarray) -> list[Waypoint]:
-        tx, ty = self.world.scenario.target_xy  # type: ignore[attr-defined]
+        drawn = self.world.scenario.target_xy  # type: ignore[attr-defined]
+        tx, ty = self.body_xy("buried_target", drawn)
         r = self.rng
         x0 = tx - BEHIND_M
-        assert x0 - 0.016 > wc.LITTER_BOX_CENTER_XY_M[0] - wc.LITTER_BOX_INNER_HALF_M[0]
+        if not self.resumed:  # a pushed target may sit nearer the wall: the plunge then fails
+            assert x0 - 0.016 > wc.LITTER_BOX_CENTER_XY_M[0] - wc.LITTER_BOX_INNER_HALF_M[0]
         return [
+            *self.rise_from(start, TRAVEL_Z_M),
             Waypoint(pose(x0, ty, TRAVEL_Z_M), float(r.uniform(1.0, 1.4)), hold_s=0.15),
             Waypoint(pose(x0, ty, PLUNGE_Z_M), float(r.uniform(0.9, 1.1)), hold_s=0.15),
             Waypoint(pose(tx - UNDER_M, ty, PLUNGE_Z_M), float(r.uniform(0.8, 1.0)), hold_s=0.15),

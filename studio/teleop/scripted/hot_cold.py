@@ -20,9 +20,10 @@ class HotColdExpert(ScriptedOperator):
 
     def plan(self, start: np.ndarray) -> list[Waypoint]:
         s = self.world.scenario
-        x, y = s.xy[s.target]  # type: ignore[attr-defined]
+        x, y = self.body_xy(s.target, s.xy[s.target])  # type: ignore[attr-defined]
         r = self.rng
         return [
+            *self.rise_from(start, APPROACH_Z_M),
             Waypoint(pose(x, y, APPROACH_Z_M), float(r.uniform(1.2, 1.6)), hold_s=0.15),
             Waypoint(
                 pose(x, y, GRASP_Z_M), float(r.uniform(0.9, 1.2)), hold_s=0.2, gripper_closed=True
