@@ -22,6 +22,11 @@ def register(sub: Any) -> None:
     v = verbs.add_parser("list", help="one line per episode")
     v.add_argument("dir", type=Path)
     v.add_argument("--label", choices=("success", "failure", "unlabelled"))
+    v.add_argument(
+        "--operator",
+        default=None,
+        help="only episodes of this operator (e.g. correction: `safenight improve`'s takeovers)",
+    )
     v.add_argument("--json", action="store_true", help="print one JSON object")
 
     v = verbs.add_parser("show", help="an episode's metadata, topics and labels")
@@ -88,6 +93,8 @@ def _list(ds: Any, args: argparse.Namespace) -> int:
     from recorder.maintenance import FOREIGN
 
     rows, attention = ds.episodes(label=args.label)
+    if args.operator is not None:
+        rows = [r for r in rows if r.operator == args.operator]
     if args.json:
         out = {
             "dir": str(ds.root),
@@ -110,7 +117,7 @@ def _list(ds: Any, args: argparse.Namespace) -> int:
         trim = "" if r.trim_start_s is None and r.trim_end_s is None else " trimmed"
         print(
             f"{r.episode_id}  {r.label:10s} {r.duration_s:7.2f} s  {r.scenario:10s} "
-            f"{r.prompt!r}{flags}{trim}"
+            f"{r.operator:10s} {r.prompt!r}{flags}{trim}"
         )
     if not rows:
         print(f"no episodes in {ds.root}")

@@ -87,6 +87,11 @@ class ImproveConfig:
             )
         if not (self.data / "catalog.db").exists() and not list(self.data.glob("*.mcap")):
             raise StudioError(f"--data {str(self.data)!r} holds no recorded episodes")
+        if not list((self.checkpoint / "checkpoints").glob("step_*.pt")):
+            raise StudioError(
+                f"--checkpoint {str(self.checkpoint)!r} holds no checkpoints/step_*.pt "
+                "(a run folder of `safenight train`)"
+            )
 
     def run_dir(self, r: int) -> Path:
         return self.checkpoint if r == 0 else self.out / "runs" / f"round_{r}"
@@ -129,11 +134,14 @@ def _link_demonstrations(cfg: ImproveConfig) -> None:
 
 
 def _collect(cfg: ImproveConfig, r: int, progress: Progress) -> dict[str, Any]:
+    import torch
+
     from policy.inference import Policy, checkpoint_paths
     from recorder import Recorder, RecorderConfig
     from studio.eval.correction import run_with_takeover
     from studio.sim.scene import WorldConfig
 
+    torch.set_num_threads(1)  # beside physics and rendering, one policy act is small (sweep.py)
     prev = cfg.run_dir(r - 1)
     policy = Policy.load(prev)
     checkpoint = f"{prev}:{checkpoint_paths(prev)[-1].name}"
@@ -172,11 +180,14 @@ def _collect(cfg: ImproveConfig, r: int, progress: Progress) -> dict[str, Any]:
 def _train(cfg: ImproveConfig, r: int, progress: Progress) -> Path:
     import dataclasses
 
+    import torch
+
     from policy.config import RunConfig
     from policy.data import open_source
     from policy.inference import load_checkpoint
     from policy.train import train
 
+    torch.set_num_threads(os.cpu_count() or 1)  # the rollouts before set one
     prev = cfg.run_dir(r - 1)
     base = RunConfig.from_dict(load_checkpoint(prev)["config"])
     config = dataclasses.replace(base, train=dataclasses.replace(base.train, steps=cfg.steps))

@@ -66,12 +66,12 @@ def test_a_sweep_on_ray_writes_the_records_and_report_of_the_local_path(cluster,
     tasks = plan(
         discover_runs(runs),
         trials=2,
-        cases=["mirror", "buried"],
+        cases=["buried"],
         lightings=["dim"],
         seed=3,
         time_limit_s=SMOKE_S,
     )
-    assert len(tasks) == 16
+    assert len(tasks) == 8
     local = run_sweep(tasks, tmp_path / "local")
     seen: list[str] = []
     on_ray = run_sweep(

@@ -125,6 +125,10 @@ def test_improve_runs_one_round_of_corrections_training_and_evaluation(tiny_run,
     assert {r.seed for r in corrections} == {500, 501}  # training layouts, not held-out ones
     with Dataset.open(tiny_run / "demos") as ds:
         assert len(ds.episodes()[0]) == 2  # --data itself is never written
+    listing = ["dataset", "list", str(out / "data"), "--operator", OPERATOR, "--json"]
+    assert main(listing) == 0
+    listed = json.loads(capsys.readouterr().out)["episodes"]
+    assert sorted(e["episode_id"] for e in listed) == sorted(r.episode_id for r in corrections)
 
     round_1 = Policy.load(out / "runs" / "round_1", variant="rgbt")  # fine-tuned, loads
     assert round_1.config.train.steps == 2
