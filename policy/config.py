@@ -195,9 +195,14 @@ class TrainConfig:
     # False: the RGB view gets the crop only, none of the photometric perturbations (brightness,
     # contrast, saturation, channel gain, noise); the ablation of the asymmetric augmentation.
     rgb_photometric: bool = True
+    # How many times more often a sample of a correction episode (operator `correction`:
+    # `safenight improve`'s takeovers) is drawn than a demonstration's; 1.0: all uniform.
+    correction_weight: float = 1.0
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")
+        if not self.correction_weight > 0:
+            raise PolicyError(f"correction_weight must be > 0, got {self.correction_weight!r}")
         _positive(self, "checkpoint_every", "keep_checkpoints")
         if not 0.0 <= self.early_frac <= 1.0 or self.early_steps < 1:
             raise PolicyError(

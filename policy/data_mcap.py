@@ -91,6 +91,7 @@ class McapEpisodes:
         self._actions: list[np.ndarray] = []  # (T, 7)
         self._views: list[np.ndarray] = []  # image_size set: per episode (T, 3, S, S, 3) uint8
         self._index: list[tuple[int, int]] = []
+        self._operators: list[str] = []  # per episode: who drove it (recorder catalog)
         gains: dict[str, list[str]] = {}
         for row, path in zip(chosen, paths, strict=True):
             reader = EpisodeReader.open(path)
@@ -106,6 +107,7 @@ class McapEpisodes:
             e = len(self._readers)
             self._readers.append(reader)
             self._prompts.append(row.prompt)
+            self._operators.append(row.operator)
             self._times.append(np.array([f.t_ns for f in frames], dtype=np.int64))
             self._states.append(np.stack([self._state(f.state) for f in frames]))
             self._actions.append(np.stack([np.asarray(f.action, np.float32) for f in frames]))
@@ -223,6 +225,10 @@ class McapEpisodes:
     def step_in_episode(self) -> np.ndarray:
         """`(N,)` each sample's index within its episode (0 at the episode's first sample)."""
         return np.array([k for _, k in self._index], dtype=np.int64)
+
+    def operator_of_sample(self) -> list[str]:
+        """Each sample's episode operator (`correction` for on-policy corrections)."""
+        return [self._operators[e] for e, _ in self._index]
 
     def prompts(self) -> tuple[str, ...]:
         return tuple(sorted(set(self._prompts)))

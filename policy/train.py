@@ -139,6 +139,29 @@ def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+CORRECTION = "correction"  # the operator of an on-policy correction episode (studio/eval)
+
+
+def sample_probabilities(source: EpisodeSource, cfg: TrainConfig) -> np.ndarray | None:
+    """Per-sample draw probabilities with correction samples weighted `correction_weight`
+    times a demonstration's (None when all are uniform: the weight is 1 or no sample is a
+    correction, and the draw stays `integers`, as before the weight existed)."""
+    if cfg.correction_weight == 1.0:
+        return None
+    operators = getattr(source, "operator_of_sample", None)
+    if operators is None:
+        raise PolicyError(
+            f"correction_weight needs a source that names each sample's operator; {type(source)}"
+        )
+    weights = np.where(np.array(operators()) == CORRECTION, cfg.correction_weight, 1.0)
+    if np.all(weights == 1.0):
+        log.warning(
+            "correction_weight %.3g: no correction episode to weight", cfg.correction_weight
+        )
+        return None
+    return weights / weights.sum()
+
+
 def _early_samples(source: EpisodeSource, cfg: TrainConfig) -> np.ndarray | None:
     """Indices of the samples within `cfg.early_steps` of their episode's start (None when
     `early_frac` is 0); a source must tell each sample's step to be oversampled."""
@@ -303,6 +326,7 @@ def train(
     )
     per_step = cfg.batch_size * cfg.grad_accum * world
     early = _early_samples(source, cfg)
+    probabilities = sample_probabilities(source, cfg)
     crop = (cfg.rgb_crop, 1.0)
     aug = RGBAugment(crop_scale=crop) if cfg.rgb_photometric else RGBAugment.crop_only(crop)
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
@@ -313,7 +337,10 @@ def train(
             for micro in range(cfg.grad_accum):
                 key = [cfg.seed, step, micro, rank]
                 rng = np.random.default_rng(key)
-                idx = rng.integers(0, len(source), size=cfg.batch_size)
+                if probabilities is None:
+                    idx = rng.integers(0, len(source), size=cfg.batch_size)
+                else:
+                    idx = rng.choice(len(source), size=cfg.batch_size, p=probabilities)
                 if early is not None:  # the first n_early of the batch from episode starts
                     n_early = int(round(cfg.early_frac * cfg.batch_size))
                     idx[:n_early] = early[rng.integers(0, len(early), size=n_early)]

@@ -30,3 +30,18 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         return HEAVY_FIRST.index(path) if path in HEAVY_FIRST else len(HEAVY_FIRST)
 
     items.sort(key=rank)  # stable: collection order within each rank
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory: pytest.TempPathFactory):
+    """Two tiny checkpoints (rgb, rgbt; 2 steps on synthetic episodes) under one folder, as
+    `RUNS_DIR/<variant>/`: enough for a sweep to load and act with real policies."""
+    from policy.config import preset
+    from policy.data import SyntheticEpisodes
+    from policy.train import train
+
+    root = tmp_path_factory.mktemp("runs")
+    for v in ("rgb", "rgbt"):
+        cfg = preset("tiny", model={"variant": v, "text_encoder": "hash"}, steps=2)
+        train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), root / v, device="cpu")
+    return root

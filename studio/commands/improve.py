@@ -36,6 +36,13 @@ def register(sub: Any) -> None:
         help=f"take over beyond this distance from the expert's path [m] (default {DRIFT_M}; "
         f"also after {PATIENCE}x the expert's plan without success)",
     )
+    p.add_argument(
+        "--correction-weight",
+        type=float,
+        default=1.0,
+        metavar="W",
+        help="fine-tuning draws a correction's samples W times as often as a demonstration's",
+    )
     p.add_argument("--jobs", type=int, default=1, help="evaluation worker processes")
     p.add_argument("--device", default="cpu", help="training device: cpu, cuda, auto")
     p.add_argument(
@@ -62,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         eval_seed=args.eval_seed,
         lighting=args.lighting,
         drift_m=args.drift,
+        correction_weight=args.correction_weight,
         jobs=args.jobs,
         time_limit_s=args.time_limit,
         device=args.device,

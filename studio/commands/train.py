@@ -59,6 +59,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
     p.add_argument(
+        "--correction-weight",
+        type=float,
+        default=None,
+        metavar="W",
+        help="draw samples of correction episodes (safenight improve) W times as often as a "
+        "demonstration's (default 1: uniform)",
+    )
+    p.add_argument(
         "--rgb-crop",
         type=float,
         default=None,
@@ -110,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         ("lr", args.lr),
         ("early_frac", args.early_frac),
         ("early_steps", args.early_steps),
+        ("correction_weight", args.correction_weight),
         ("rgb_crop", args.rgb_crop),
         ("rgb_photometric", args.rgb_photometric),
     )

@@ -12,7 +12,8 @@ Round 0 is the starting checkpoint, evaluated as it is. Round r >= 1:
      layouts, never the held-out ones), each corrected by the scripted expert where it drifts;
   2. train: round r-1's weights fine-tuned for `steps` on the demonstrations and every
      successful correction so far (`policy.train.train(init_from=...)`; the trainer takes the
-     dataset's successful episodes);
+     dataset's successful episodes), a correction's samples drawn `correction_weight` times as
+     often as a demonstration's;
   3. eval: `eval_trials` closed-loop trials on held-out world seeds from `eval_seed`, the same
      seeds every round, with the filter on.
 A stage already in rounds.jsonl is skipped on a re-run; a training run resumes from its newest
@@ -56,6 +57,7 @@ class ImproveConfig:
     lighting: str = "normal"
     drift_m: float = DRIFT_M
     patience: float = PATIENCE
+    correction_weight: float = 1.0  # corrections' samples drawn this many times as often
     jobs: int = 1
     time_limit_s: float | None = None  # of the evaluation trials (smoke runs)
     device: str = "cpu"
@@ -77,6 +79,8 @@ class ImproveConfig:
                 raise StudioError(f"{flag} must be at least {low}, got {value}")
         if not self.drift_m > 0:
             raise StudioError(f"--drift must be > 0 m, got {self.drift_m}")
+        if not self.correction_weight > 0:
+            raise StudioError(f"--correction-weight must be > 0, got {self.correction_weight}")
         last = self.seed + self.rounds * self.episodes - 1
         if self.seed <= self.eval_seed + self.eval_trials - 1 and self.eval_seed <= last:
             first_eval, last_eval = self.eval_seed, self.eval_seed + self.eval_trials - 1
@@ -190,7 +194,8 @@ def _train(cfg: ImproveConfig, r: int, progress: Progress) -> Path:
     torch.set_num_threads(os.cpu_count() or 1)  # the rollouts before set one
     prev = cfg.run_dir(r - 1)
     base = RunConfig.from_dict(load_checkpoint(prev)["config"])
-    config = dataclasses.replace(base, train=dataclasses.replace(base.train, steps=cfg.steps))
+    tcfg = dataclasses.replace(base.train, steps=cfg.steps, correction_weight=cfg.correction_weight)
+    config = dataclasses.replace(base, train=tcfg)
     m = config.model
     source = open_source(
         str(cfg.out / "data"), horizon=m.horizon, seed=config.train.seed, image_size=m.image_size
@@ -279,6 +284,7 @@ def write_report(cfg: ImproveConfig, done: dict[tuple[int, str], dict[str, Any]]
         "checkpoint": str(cfg.checkpoint),
         "episodes_per_round": cfg.episodes,
         "steps_per_round": cfg.steps,
+        "correction_weight": cfg.correction_weight,
         "eval_seed": cfg.eval_seed,
         "drift_m": cfg.drift_m,
         "rounds": rows,

@@ -16,9 +16,6 @@ import torch
 
 ray = pytest.importorskip("ray")
 
-from policy.config import preset  # noqa: E402
-from policy.data import SyntheticEpisodes  # noqa: E402
-from policy.train import train  # noqa: E402
 from recorder import Dataset  # noqa: E402
 from studio.cli import main  # noqa: E402
 from studio.cluster.ray_pool import QUIET, WORKER_ENV  # noqa: E402
@@ -50,12 +47,8 @@ def cluster():
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    root = tmp_path_factory.mktemp("runs")
-    for v in ("rgb", "rgbt"):
-        cfg = preset("tiny", model={"variant": v, "text_encoder": "hash"}, steps=2)
-        train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), root / v, device="cpu")
-    return root
+def runs(tiny_runs):
+    return tiny_runs
 
 
 def _records(folder: Path) -> list[dict]:

@@ -15,8 +15,9 @@ import torch
 from mcap.reader import make_reader
 
 from policy.config import preset
+from policy.data import open_source
 from policy.inference import Policy
-from policy.train import train
+from policy.train import sample_probabilities, train
 from recorder import Dataset, Recorder, RecorderConfig
 from studio.cli import main
 from studio.eval.correction import OPERATOR, run_with_takeover
@@ -97,8 +98,6 @@ def tiny_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("improve")
     argv = ["collect", "--scenario", "hot_cold", "--episodes", "2", "--out", str(root / "demos")]
     assert main([*argv, "--json"]) == 0
-    from policy.data import open_source
-
     cfg = preset("tiny", model={"variant": "rgbt"}, steps=2)
     m = cfg.model
     source = open_source(str(root / "demos"), horizon=m.horizon, image_size=m.image_size)
@@ -111,6 +110,7 @@ def test_improve_runs_one_round_of_corrections_training_and_evaluation(tiny_run,
     argv = ["improve", "--checkpoint", str(tiny_run / "run"), "--scenario", "hot_cold"]
     argv += ["--data", str(tiny_run / "demos"), "--out", str(out), "--rounds", "1"]
     argv += ["--episodes", "2", "--steps", "2", "--eval-trials", "2", "--time-limit", "0.3"]
+    argv += ["--correction-weight", "3"]
     assert main([*argv, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     r0, r1 = doc["rounds"]
@@ -131,7 +131,15 @@ def test_improve_runs_one_round_of_corrections_training_and_evaluation(tiny_run,
     assert sorted(e["episode_id"] for e in listed) == sorted(r.episode_id for r in corrections)
 
     round_1 = Policy.load(out / "runs" / "round_1", variant="rgbt")  # fine-tuned, loads
-    assert round_1.config.train.steps == 2
+    assert (round_1.config.train.steps, round_1.config.train.correction_weight) == (2, 3.0)
+    # the fine-tuning drew a correction's samples 3x as often as a demonstration's
+    source = open_source(str(out / "data"), horizon=4, image_size=32)
+    p = sample_probabilities(source, round_1.config.train)
+    assert p is not None
+    is_correction = np.array(source.operator_of_sample()) == OPERATOR
+    n_c, n_d = is_correction.sum(), (~is_correction).sum()
+    assert n_c > 0 and n_d > 0
+    assert p[is_correction].sum() == pytest.approx(3 * n_c / (3 * n_c + n_d))
     md = (out / "improve.md").read_text()
     assert "| 0 | - | - |" in md and "| 1 | 2 / 2 |" in md
 

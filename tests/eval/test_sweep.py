@@ -31,12 +31,8 @@ SMOKE_S = 0.1  # closed-loop limit: one policy tick, enough to exercise the path
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    root = tmp_path_factory.mktemp("runs")
-    for v in ("rgb", "rgbt"):
-        cfg = preset("tiny", model={"variant": v, "text_encoder": "hash"}, steps=2)
-        train(cfg, SyntheticEpisodes(2, horizon=cfg.model.horizon), root / v, device="cpu")
-    return root
+def runs(tiny_runs):
+    return tiny_runs
 
 
 def test_runs_are_discovered_with_their_variants(runs, tmp_path):
