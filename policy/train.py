@@ -18,7 +18,6 @@ import dataclasses
 import json
 import logging
 import math
-import os
 import signal
 import threading
 import time
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from policy import distributed
 from policy.augment import RGBAugment
 from policy.backbones import PromptCache
 from policy.config import PolicyError, RunConfig, TrainConfig
@@ -65,68 +65,6 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
-    """(rank, world size, device) and the process group when run under torchrun."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world == 1:
-        return 0, 1, device
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    if device.type == "cuda":
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-        torch.cuda.set_device(device)
-    return dist.get_rank(), world, device
-
-
-def _stop_agreed(stop: threading.Event, world: int, device: torch.device) -> bool:
-    """Whether to stop before the next step. Under DDP every rank must take the same number of
-    steps (a rank that leaves the loop alone leaves the others waiting in their gradient
-    all-reduce), so a stop asked of any rank (SIGTERM reaches them at different moments) is
-    agreed by all before the step."""
-    if world == 1:
-        return stop.is_set()
-    import torch.distributed as dist
-
-    flag = torch.tensor([float(stop.is_set())], device=device)
-    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-    return bool(flag.item())
-
-
-def _check_same_start(start: int, device: torch.device) -> None:
-    """Every rank resumes at the same step, or none starts: a rank whose --out folder is not the
-    one rank 0 resumed from would take another number of steps, and the ranks' collectives
-    would no longer pair up."""
-    import torch.distributed as dist
-
-    lo = torch.tensor([float(start)], device=device)
-    hi = lo.clone()
-    dist.all_reduce(lo, op=dist.ReduceOp.MIN)
-    dist.all_reduce(hi, op=dist.ReduceOp.MAX)
-    if lo.item() != hi.item():
-        raise PolicyError(
-            f"the ranks would resume at steps {int(lo.item())} to {int(hi.item())}: under "
-            "torchrun on several nodes, --out must be a folder every node reaches"
-        )
-
-
-def _replica_spread(model: VLAModel) -> float:
-    """The largest difference between the ranks' copies of any trained weight (0 when DDP kept
-    them in step, as it must: every rank applies the same averaged gradients). Element-wise
-    MAX and MIN all-reduces: two copies of the weights, whatever the number of ranks."""
-    import torch.distributed as dist
-
-    flat = torch.cat([p.detach().reshape(-1).float() for p in model.trainable_parameters()])
-    hi, lo = flat.clone(), flat.clone()
-    dist.all_reduce(hi, op=dist.ReduceOp.MAX)
-    dist.all_reduce(lo, op=dist.ReduceOp.MIN)
-    spread = float((hi - lo).max())
-    if spread > 0:
-        log.warning("DDP replicas differ by up to %.3g after training", spread)
-    return spread
-
-
 @contextlib.contextmanager
 def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
@@ -137,9 +75,6 @@ def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-CORRECTION = "correction"  # the operator of an on-policy correction episode (studio/eval)
 
 
 def sample_probabilities(source: EpisodeSource, cfg: TrainConfig) -> np.ndarray | None:
@@ -153,7 +88,10 @@ def sample_probabilities(source: EpisodeSource, cfg: TrainConfig) -> np.ndarray 
         raise PolicyError(
             f"correction_weight needs a source that names each sample's operator; {type(source)}"
         )
-    weights = np.where(np.array(operators()) == CORRECTION, cfg.correction_weight, 1.0)
+    from recorder.metadata import CORRECTION_OPERATOR
+
+    is_correction = np.array(operators()) == CORRECTION_OPERATOR
+    weights = np.where(is_correction, cfg.correction_weight, 1.0)
     if np.all(weights == 1.0):
         log.warning(
             "correction_weight %.3g: no correction episode to weight", cfg.correction_weight
@@ -220,7 +158,7 @@ def train(
         )
     if len(source) == 0:
         raise PolicyError("the episode source has no samples to train on")
-    rank, world, dev = _distributed(resolve_device(device))
+    rank, world, dev = distributed.setup(resolve_device(device))
     stop = stop or threading.Event()
     resume = load_checkpoint(run_dir) if checkpoint_paths(run_dir) else None
     if resume is not None:
@@ -238,8 +176,11 @@ def train(
         start_from = load_checkpoint(init_from)
         saved = dataclasses.asdict(RunConfig.from_dict(start_from["config"]).model)
         given = dataclasses.asdict(mcfg)
-        differ = [f"model.{k}: run {saved.get(k)!r}, given {v!r}" for k, v in given.items()]
-        differ = [d for d, k in zip(differ, given, strict=True) if saved.get(k) != given[k]]
+        differ = [
+            f"model.{k}: run {saved.get(k)!r}, given {v!r}"
+            for k, v in given.items()
+            if saved.get(k) != v
+        ]
         if differ:
             raise PolicyError(
                 f"cannot start from {str(init_from)!r}: another model ({'; '.join(differ)})"
@@ -248,7 +189,8 @@ def train(
     torch.manual_seed(cfg.seed)
     model = VLAModel(mcfg)
     if start_from is not None:
-        load_model_state(model, start_from["model"], repr(str(init_from or run_dir)))
+        origin = run_dir if resume is not None else init_from
+        load_model_state(model, start_from["model"], repr(str(origin)))
         prompts = PromptCache(mcfg.text_encoder, mcfg.text_dim, start_from["prompts"])
         state_norm, action_norm = (
             Normalizer(**start_from[k]) for k in ("state_norm", "action_norm")
@@ -271,7 +213,7 @@ def train(
         sched.load_state_dict(resume["scheduler"])
     start = int(resume["step"]) if resume is not None else 0
     if world > 1:
-        _check_same_start(start, dev)
+        distributed.check_same_start(start, dev)
 
     amp = cfg.mixed_precision and dev.type == "cuda" and torch.cuda.is_bf16_supported()
     if cfg.mixed_precision and dev.type == "cuda":
@@ -332,7 +274,7 @@ def train(
     window_loss, window_t0, window_steps, t_start = 0.0, time.perf_counter(), 0, time.perf_counter()
     step = saved_step = start
     with _sigterm_sets(stop):
-        while step < cfg.steps and not _stop_agreed(stop, world, dev):
+        while step < cfg.steps and not distributed.stop_agreed(stop, world, dev):
             opt.zero_grad(set_to_none=True)
             for micro in range(cfg.grad_accum):
                 key = [cfg.seed, step, micro, rank]
@@ -388,7 +330,7 @@ def train(
             checkpoint(step)
     end: Event = {"event": "stopped" if step < cfg.steps else "done", "step": step}
     if world > 1:
-        end["replica_spread"] = _replica_spread(model)
+        end["replica_spread"] = distributed.replica_spread(model)
     emit(end)
     paths = checkpoint_paths(run_dir)
     return paths[-1] if paths else run_dir

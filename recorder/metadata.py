@@ -22,6 +22,11 @@ def _now_iso() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="milliseconds")
 
 
+# The operator of an on-policy correction: a segment an operator (or the scripted expert) took
+# over from a policy's rollout (studio/eval/correction.py); the trainer can weight them.
+CORRECTION_OPERATOR = "correction"
+
+
 @dataclass(frozen=True)
 class EpisodeMeta:
     """Conditions of one episode. `variant`/`checkpoint` are set for policy replays only;

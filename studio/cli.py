@@ -26,6 +26,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "studio.commands.collect",
     "studio.commands.train",
     "studio.commands.eval",
+    "studio.commands.analysis",
+    "studio.commands.reproduce",
     "studio.commands.improve",
 )
 

@@ -53,7 +53,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.commands.eval import progress_bar, stage_progress
+    from studio.commands.common import progress_bar, stage_progress
     from studio.eval.improve import ImproveConfig, run_improve
 
     cfg = ImproveConfig(

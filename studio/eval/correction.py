@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from recorder import Recorder
+from recorder.metadata import CORRECTION_OPERATOR
 from studio.eval.rollout import ActsOnObservations, Rollout
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.episode import SETTLE_S, episode_meta
@@ -33,7 +34,7 @@ from studio.teleop.sink import offer_episode_start
 
 log = logging.getLogger(__name__)
 
-OPERATOR = "correction"
+OPERATOR = CORRECTION_OPERATOR
 DRIFT_M = 0.02
 PATIENCE = 1.5
 
