@@ -171,18 +171,22 @@ def test_the_local_path_never_imports_ray(tmp_path):
     assert (tmp_path / TRIALS_FILE).exists()
 
 
-def test_episodes_that_finish_out_of_order_are_adopted_in_the_order_asked(cluster, tmp_path):
+def test_episodes_that_finish_out_of_order_are_adopted_in_order_with_their_views(cluster, tmp_path):
     from studio.cluster.episodes import collect
     from studio.sim.scene import WorldConfig
 
     # the long hot/cold episode goes first; the two short mirror ones finish before it
     configs = [WorldConfig("hot_cold", seed=4), WorldConfig("mirror", seed=1)]
     configs.append(WorldConfig("mirror", seed=2))
-    outcomes = list(collect(configs, tmp_path, sensors=False))
+    outcomes = list(collect(configs, tmp_path, sensors=True))
     assert [o.episode_id for o in outcomes] == [f"episode_{i:06d}" for i in range(3)]
     with Dataset.open(tmp_path) as ds:
         rows, _ = ds.episodes()
     assert [(r.scenario, r.seed) for r in rows] == [("hot_cold", 4), ("mirror", 1), ("mirror", 2)]
+    for r in rows:  # the views rendered on the workers (EGL), at 30 Hz of the episode's time
+        n_ms = r.messages["/slave/joint_commands"]
+        for topic in ("/camera/rgb", "/camera/thermal", "/camera/depth"):
+            assert abs(r.messages[topic] - n_ms * 30 / 1000) <= 2, (topic, r.messages)
 
 
 def test_an_error_a_trial_raises_on_a_worker_is_reported_in_one_line(cluster, tmp_path, capsys):
