@@ -259,6 +259,21 @@ def run_improve(cfg: ImproveConfig, progress: Progress) -> dict[str, Any]:
     return write_report(cfg, done)
 
 
+CHOICE_HEADER = {
+    "hot_cold": "reached the prompted / other bottle first",
+    "buried": "located the target",
+}
+
+
+def _choice(row: dict[str, Any]) -> str:
+    """Which object a round's trials went for: the choice beside success (the paper's point)."""
+    if row.get("chose_prompted") is not None:
+        return f"{row['chose_prompted']} / {row['chose_other']}"
+    if row.get("located") is not None:
+        return f"{row['located']}/{row['trials']}"
+    return "-"
+
+
 def write_report(cfg: ImproveConfig, done: dict[tuple[int, str], dict[str, Any]]) -> dict:
     rows = []
     for r in range(cfg.rounds + 1):
@@ -273,6 +288,9 @@ def write_report(cfg: ImproveConfig, done: dict[tuple[int, str], dict[str, Any]]
                 "wilson_95": ev["wilson_95"],
                 "close_offset_median_m": ev.get("close_offset_median_m"),
                 "approach_median_m": ev.get("approach_median_m"),
+                "chose_prompted": ev.get("chose_prompted"),  # hot/cold: which bottle first
+                "chose_other": ev.get("chose_other"),
+                "located": ev.get("located"),  # buried: came within reach of the target
                 "took_over": col.get("took_over"),
                 "rollouts": col.get("rollouts"),
                 "corrections_successful": col.get("corrections_successful"),
@@ -299,8 +317,8 @@ def write_report(cfg: ImproveConfig, done: dict[tuple[int, str], dict[str, Any]]
         f"held-out world seeds from {cfg.eval_seed}, filter on.",
         "",
         "| round | taken over / rollouts | corrections that succeeded | success | Wilson 95 % "
-        "| close offset (median) |",
-        "|---|---|---|---|---|---|",
+        f"| close offset (median) | {CHOICE_HEADER[cfg.scenario]} |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lo, hi = row["wilson_95"]
@@ -311,7 +329,7 @@ def write_report(cfg: ImproveConfig, done: dict[tuple[int, str], dict[str, Any]]
             f"| {row['round']} | {over} | {good} | {row['successes']}/{row['trials']} "
             f"({100 * row['success_rate']:.0f} %) | {100 * lo:.0f}-{100 * hi:.0f} % | "
             + ("-" if offset is None else f"{100 * offset:.1f} cm")
-            + " |"
+            + f" | {_choice(row)} |"
         )
     (cfg.out / "improve.md").write_text("\n".join(lines) + "\n")
     return doc

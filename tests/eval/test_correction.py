@@ -142,6 +142,10 @@ def test_improve_runs_one_round_of_corrections_training_and_evaluation(tiny_run,
     assert p[is_correction].sum() == pytest.approx(3 * n_c / (3 * n_c + n_d))
     md = (out / "improve.md").read_text()
     assert "| 0 | - | - |" in md and "| 1 | 2 / 2 |" in md
+    assert "reached the prompted / other bottle first |" in md
+    for row in doc["rounds"]:  # the choice beside success, from the same trials
+        assert row["chose_prompted"] + row["chose_other"] <= row["trials"]
+        assert f"| {row['chose_prompted']} / {row['chose_other']} |" in md
 
     assert main([*argv, "--json"]) == 0  # resumed: every stage done, nothing recorded again
     assert json.loads(capsys.readouterr().out)["rounds"] == doc["rounds"]
