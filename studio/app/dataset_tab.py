@@ -22,6 +22,7 @@ from recorder.export import FORMATS
 from recorder.export.formats import exporter
 from recorder.export.frames import ExportConfig
 from recorder.maintenance import FOREIGN
+from recorder.timeline import Timeline, episode_timeline
 from studio.app.control import Control, Shared, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.fields import plain
@@ -29,11 +30,13 @@ from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir, clean_text
 from studio.app.state import StudioState
+from studio.app.timeline_plots import TimelinePlots
 from studio.errors import StudioError
 
 log = logging.getLogger(__name__)
 NONE = "(none)"
 PLAY_HZ = 10.0
+MAX_PLAY_STEP_S = 0.5  # after a longer stall playback resumes rather than jumps
 SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4.0}
 FRAME_S = 1.0 / 30.0  # one camera frame
 REVIEW_VIEWS = ("rgb", "thermal", "depth")
@@ -79,6 +82,8 @@ class DatasetTab:
         }
         self._rows: list[EpisodeRow] = []
         self._review: EpisodeView | None = None
+        self._timeline: Timeline | None = None
+        self._loaded: str | None = None  # the episode the review shows (or is opening)
         self._visible = False
         self._cancel_export = threading.Event()
         gui = server.gui
@@ -94,6 +99,7 @@ class DatasetTab:
             self.frame_back = gui.add_button("Frame back", icon=viser.Icon.PLAYER_TRACK_PREV)
             self.frame_next = gui.add_button("Frame forward", icon=viser.Icon.PLAYER_TRACK_NEXT)
             self.panes = {v: gui.add_html(panes.pane_html(f"review_{v}", v)) for v in REVIEW_VIEWS}
+            self.timeline = TimelinePlots(gui)
         with gui.add_folder("Label"):
             self.success = gui.add_button("Success (S)", color="green", icon=viser.Icon.CHECK)
             self.failure = gui.add_button("Failure (F)", color="red", icon=viser.Icon.X)
@@ -212,6 +218,7 @@ class DatasetTab:
     # ---- worker jobs -------------------------------------------------------------------------
     def dataset_delete(self, ref: str) -> Path:
         moved = self.dataset.delete(ref)
+        self._loaded = None
         self.worker.submit("Review", self._unload)
         return moved
 
@@ -224,7 +231,11 @@ class DatasetTab:
 
     def _write_trim(self, ref: str) -> EpisodeRow:
         s, e = float(self.trim_start.value), float(self.trim_end.value)  # checked by the catalog
-        return self.dataset.trim(ref, s if s > 0 else None, e if e > 0 else None)
+        row = self.dataset.trim(ref, s if s > 0 else None, e if e > 0 else None)
+        if self._timeline is not None and self._review is not None and ref == self.pick.value:
+            trim = (row.trim_start_s, row.trim_end_s)
+            self.timeline.show(self._timeline, trim, playhead_s=float(self.time.value))
+        return row
 
     def _edited(self, result: object, title: str) -> None:
         self.state.notify(
@@ -258,6 +269,8 @@ class DatasetTab:
         if current in ids:
             set_value(self.pick, current)
         self._details()
+        if self.pick.value != NONE and self.pick.value != self._loaded:
+            self._load(switch_view=False)  # the episode the dropdown shows is the one reviewed
 
     def _details(self) -> None:
         row = next((r for r in self._rows if r.episode_id == self.pick.value), None)
@@ -279,31 +292,37 @@ class DatasetTab:
             f"messages: {rates}"
         )
 
-    def _load(self) -> None:
+    def _load(self, *, switch_view: bool = True) -> None:
         ref = self.pick.value
         if ref == NONE:
             return
+        self._loaded = ref
         self._details()
         row = next(r for r in self._rows if r.episode_id == ref)
         set_value(self.note, row.note)
         set_value(self.prompt, row.prompt)
         set_value(self.trim_start, row.trim_start_s or 0.0)
         set_value(self.trim_end, row.trim_end_s or 0.0)
-        path = self.dataset.path(row)
-        self.worker.latest("review", "Review", lambda: self._open(path))
-        self.on_view()
+        path, trim = self.dataset.path(row), (row.trim_start_s, row.trim_end_s)
+        self.worker.latest("review", "Review", lambda: self._open(path, trim))
+        if switch_view:
+            self.on_view()
 
-    def _open(self, path: Path) -> None:
+    def _open(self, path: Path, trim: tuple[float | None, float | None]) -> None:
         self._unload()
         self._review = EpisodeView(self.server, path, visible=self._visible)
         self.time.max = max(round(self._review.duration_s, 2), 0.05)
         set_value(self.time, 0.0)
-        self._show(0.0)
+        self._show(0.0)  # the pictures first, then the plots (a long episode takes seconds)
+        self._timeline = episode_timeline(self._review.reader)
+        self.timeline.show(self._timeline, trim)
 
     def _unload(self) -> None:
         if self._review is not None:
             self._review.close()
             self._review = None
+            self._timeline = None
+            self.timeline.clear()
 
     def _seek(self, t_s: float) -> None:
         self.worker.latest("seek", "Seek", lambda: self._show(t_s))
@@ -313,11 +332,17 @@ class DatasetTab:
             return
         images = self._review.at(t_s)
         self.stream.publish({f"review_{view}": img for view, img in images.items()})
+        if self._timeline is not None:
+            self.timeline.playhead(t_s)
 
     def _play_loop(self) -> None:
+        last = time.monotonic()
         while not self.state.stop.wait(1.0 / PLAY_HZ):
+            # by the wall clock, not per tick: a late tick on a busy machine keeps the speed
+            now = time.monotonic()
+            dt, last = min(now - last, MAX_PLAY_STEP_S), now
             if self.play.value and self._review is not None:
-                t = float(self.time.value) + SPEEDS.get(self.speed.value, 1.0) / PLAY_HZ
+                t = float(self.time.value) + SPEEDS.get(self.speed.value, 1.0) * dt
                 if t > self._review.duration_s:
                     t = 0.0
                 set_value(self.time, round(t, 2))  # server-side: no event, so seek here

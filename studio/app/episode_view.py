@@ -25,7 +25,8 @@ from studio.sim import groups
 from studio.sim.scene import World, WorldConfig
 
 log = logging.getLogger(__name__)
-ROOT = "/episode"
+# not "/episode": the scene tree's "Edit props for /episode" would match the Episode field
+ROOT = "/review"
 
 
 class EpisodeView:

@@ -1,0 +1,257 @@
+"""The Dataset tab's review in a real browser: S / F label the reviewed episode, the buttons
+show which label is set, N / P move through the episodes (checked in the catalog); the timeline
+plots hold the file's joints and actions (checked against the file read with the mcap library
+and the Foxglove schemas, not the studio's reader); playback at 2x moves the scrubber twice as
+fast as at 1x; a bottle knocked over while recording lies in the 3D review at the end (the pose
+the page received, against the physics at the end of the recording)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from mcap.reader import make_reader
+
+from recorder import Dataset, Recorder
+from studio.sim.scene import World, WorldConfig
+from studio.sim.sensors import SensorRig
+from studio.teleop.episode import episode_meta
+from studio.teleop.session import TeleopSession
+from studio.teleop.sink import offer_episode_start
+
+from .conftest import Studio
+
+pytestmark = pytest.mark.slow
+TIPPED_S = 6.0  # long enough to measure 1x and then 2x playback without wrapping
+BOTTLE_HALF_LENGTH_M, BOTTLE_RADIUS_M = 0.095, 0.031  # the hot/cold bottles' cylinders
+
+
+def _record_tipped_bottle(root: Path) -> np.ndarray:
+    """A hot/cold episode in which the cold bottle is knocked over at 1 s; returns the bottle's
+    world quaternion (wxyz) when the recording ended, from the physics."""
+    world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
+    m, d = world.model, world.data
+    body = m.body("cold_bottle").id
+    adr, dof = int(m.jnt_qposadr[m.body_jntadr[body]]), int(m.body_dofadr[body])
+    rig = SensorRig(world)
+    try:
+        with Recorder.create(root) as rec:
+            rec.begin_episode(episode_meta(world, operator="test"))
+            offer_episode_start(rec, world, rig.cameras())
+            session = TeleopSession(world, sink=rec, sensors=rig)
+            for step in range(int(TIPPED_S * 1000)):
+                if step == 1000:  # on its side (90 deg about x) on the table, 1 mm above it
+                    d.qpos[adr + 3 : adr + 7] = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0)
+                    d.qpos[adr + 2] -= BOTTLE_HALF_LENGTH_M - BOTTLE_RADIUS_M - 0.001
+                    d.qvel[dof : dof + 6] = 0.0
+                    mujoco.mj_forward(m, d)
+                session.step()
+            session.finish()
+            rec.save_episode()
+    finally:
+        rig.close()
+    return d.xquat[body].copy()
+
+
+@pytest.fixture(scope="module")
+def tipped(workdir: Path) -> dict[str, object]:
+    d = workdir / "data"
+    subprocess.run(
+        [sys.executable, "-m", "studio.cli", "collect", "--scenario", "mirror"]
+        + ["--episodes", "2", "--no-sensors", "--out", str(d / "episodes"), "--json"],
+        check=True,
+        capture_output=True,
+    )
+    quat = _record_tipped_bottle(d / "episodes")
+    return {"data": d, "quat": quat, "id": "episode_000002"}
+
+
+@pytest.fixture(scope="module")
+def studio(tipped: dict[str, object]) -> Iterator[Studio]:
+    s = Studio(tipped["data"])  # type: ignore[arg-type]
+    yield s
+    s.stop()
+
+
+def _buttons(page: object) -> list[str]:
+    texts = page.locator("button").all_inner_texts()  # type: ignore[attr-defined]
+    return [t for t in texts if t.startswith(("Success", "Failure"))]
+
+
+def _until(check, what: str, timeout_s: float = 60) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.2)
+
+
+def test_review_keys_label_and_move_through_the_episodes(browser: object, studio: Studio) -> None:
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    page.get_by_role("tab", name="Dataset").click()
+    page.get_by_label("Episode").first.click()
+    page.get_by_role("option", name="episode_000000", exact=True).click()
+    _until(lambda: "episode_000000 · " in page.inner_text("body"), "the episode did not load")
+    root = studio.data / "episodes"
+    page.get_by_text("episode_000000 · ").first.click()  # out of the dropdown: keys reach the page
+
+    page.keyboard.press("F")
+    _until(lambda: Dataset.open(root).catalog.get("episode_000000").label == "failure", "F")
+    _until(lambda: _buttons(page) == ["Success (S)", "Failure (F) ✓"], str(_buttons(page)))
+    page.keyboard.press("S")
+    _until(lambda: Dataset.open(root).catalog.get("episode_000000").label == "success", "S")
+    _until(lambda: _buttons(page) == ["Success (S) ✓", "Failure (F)"], str(_buttons(page)))
+
+    page.keyboard.press("N")
+    _until(lambda: "episode_000001 · " in page.inner_text("body"), "N")
+    page.keyboard.press("P")
+    _until(lambda: "episode_000000 · " in page.inner_text("body"), "P")
+    page.close()
+
+
+CHARTS = """() => Object.fromEntries(Object.values(window.__viserTestpoints?.uplots || {}).map(
+  u => [u.chart.root.querySelector('.u-title')?.innerText || '',
+        u.chart.data.map(c => Array.from(c, v => Number.isFinite(v) ? v : null))]))"""
+
+
+def _file_series(path: Path) -> tuple[int, dict[str, list[tuple[int, object]]]]:
+    """The file's first log time and its slave states and actions, read with the mcap library
+    and the Foxglove protobuf schema / JSON (the oracle: none of the studio's reader)."""
+    out: dict[str, list[tuple[int, object]]] = {"/slave/joint_states": [], "/action": []}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        start = reader.get_summary().statistics.message_start_time  # type: ignore[union-attr]
+        for _, ch, msg in reader.iter_messages(topics=list(out)):
+            if ch.topic == "/action":
+                d = json.loads(msg.data)
+                out[ch.topic].append((msg.log_time, [*d["translation"], *d["rotation"]]))
+            else:
+                js = JointStates.FromString(msg.data)
+                out[ch.topic].append((msg.log_time, [j.position for j in js.joints[:7]]))
+    return start, out
+
+
+def _held(series: list[tuple[int, object]], t_ns: float) -> np.ndarray:
+    """The latest value at or before t_ns (the first before the first message)."""
+    times = [t for t, _ in series]
+    i = max(int(np.searchsorted(times, t_ns, side="right")) - 1, 0)
+    return np.asarray(series[i][1], dtype=float)
+
+
+def _review(page: object, episode: str) -> None:
+    page.get_by_role("tab", name="Dataset").click()  # type: ignore[attr-defined]
+    page.get_by_label("Episode").first.click()  # type: ignore[attr-defined]
+    page.get_by_role("option", name=episode, exact=True).click()  # type: ignore[attr-defined]
+    _until(lambda: f"{episode} · " in page.inner_text("body"), f"{episode} did not load")  # type: ignore[attr-defined]
+
+
+def test_the_timeline_plots_the_files_joints_and_actions(browser: object, studio: Studio) -> None:
+    path = studio.data / "episodes" / "episode_000001.mcap"
+    start, series = _file_series(path)
+    duration_s = (max(t for t, _ in series["/slave/joint_states"]) - start) / 1e9
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    _review(page, "episode_000001")
+
+    def joints_chart() -> list[list[float | None]] | None:
+        charts = page.evaluate(CHARTS)
+        chart = next((v for k, v in charts.items() if k.startswith("Joints")), None)
+        return chart if chart and chart[0] and chart[0][-1] > 0.9 * duration_s else None
+
+    _until(lambda: joints_chart() is not None, "the joints chart did not get the episode")
+    charts = page.evaluate(CHARTS)
+    joints = next(v for k, v in charts.items() if k.startswith("Joints"))
+    action = next(v for k, v in charts.items() if k.startswith("Action"))
+    x = np.array(joints[0])
+    assert len(x) > 100 and abs(x[-1] - duration_s) < 0.01
+    q = np.array(joints[1:8], dtype=float).T  # measured, degrees of freedom in columns
+    truth = np.array([_held(series["/slave/joint_states"], start + t * 1e9) for t in x])
+    # the chart holds every k-th 1 kHz state (k = 2 here): off by at most k ms of motion
+    assert np.abs(q - truth).max() < 0.01, np.abs(q - truth).max()
+    assert np.ptp(q, axis=0).max() > 0.1  # the arm moved: the chart is not flat
+    a = np.array(action[1:7], dtype=float).T
+    a_true = np.array([_held(series["/action"], start + t * 1e9) for t in np.array(action[0])])
+    np.testing.assert_allclose(a[:, :3], a_true[:, :3] * 1e3, atol=1e-6)  # [mm]
+    np.testing.assert_allclose(a[:, 3:], np.degrees(a_true[:, 3:]), atol=1e-6)  # [deg]
+    page.close()
+
+
+def _scrubber_rate(page: object, seconds: float) -> float:
+    """The scrubber's speed [episode s per wall s], a least-squares slope over `seconds`."""
+    slider = page.get_by_role("slider").first  # type: ignore[attr-defined]
+    ts, vs = [], []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        vs.append(float(slider.get_attribute("aria-valuenow")))
+        ts.append(time.monotonic())
+        time.sleep(0.1)
+    return float(np.polyfit(ts, vs, 1)[0])
+
+
+def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
+    browser: object, studio: Studio, tipped: dict[str, object]
+) -> None:
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    _review(page, str(tipped["id"]))
+    page.get_by_role("checkbox", name="Play").check()  # type: ignore[attr-defined]
+    _until(
+        lambda: float(page.get_by_role("slider").first.get_attribute("aria-valuenow")) > 0, "play"
+    )  # type: ignore[attr-defined]
+    at_1x = _scrubber_rate(page, 1.5)
+    page.get_by_label("Speed").first.click()  # type: ignore[attr-defined]
+    page.get_by_role("option", name="2x", exact=True).click()  # type: ignore[attr-defined]
+    time.sleep(0.3)
+    at_2x = _scrubber_rate(page, 1.5)
+    page.get_by_role("checkbox", name="Play").uncheck()  # type: ignore[attr-defined]
+    assert 0.7 < at_1x < 1.3, at_1x
+    assert 1.6 < at_2x / at_1x < 2.4, (at_1x, at_2x)
+    page.close()
+
+
+def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
+    browser: object, studio: Studio, tipped: dict[str, object]
+) -> None:
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    _review(page, str(tipped["id"]))
+    world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
+    node = f"/review/body{world.model.body('cold_bottle').id}"
+    pose = f"() => window.__viserMutable.nodePoseData['{node}']?.wxyz"
+    slider = page.get_by_role("slider").first  # type: ignore[attr-defined]
+
+    def scrub(key: str, to_s: float) -> None:  # by keyboard on the scrubber, as a person can
+        slider.focus()
+        page.keyboard.press(key)  # type: ignore[attr-defined]
+        at = lambda: float(slider.get_attribute("aria-valuenow"))  # noqa: E731
+        _until(lambda: abs(at() - to_s) < 0.1, f"{key} did not move the scrubber to {to_s} s")
+
+    def axis_z(wxyz: list[float]) -> float:
+        """z component of the bottle's own axis in the world: 1 upright, 0 lying."""
+        w, x, y, _ = wxyz
+        return 1 - 2 * (x * x + y * y)
+
+    scrub("Home", 0.0)
+    _until(lambda: abs(axis_z(page.evaluate(pose))) > 0.95, "the bottle does not stand at 0 s")
+    scrub("End", TIPPED_S)
+    _until(lambda: abs(axis_z(page.evaluate(pose))) < 0.2, "the bottle does not lie at the end")
+    end = np.array(page.evaluate(pose))
+    truth = np.asarray(tipped["quat"])
+    assert min(np.abs(end - truth).max(), np.abs(end + truth).max()) < 0.02, (end, truth)
+    page.close()
