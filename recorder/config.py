@@ -19,6 +19,10 @@ class RecorderConfig:
     Raw images (`/thermal/temperature`, `/depth/meters`): `raw_format` "uint16" stores them as
     the sensors deliver them (depth in mm, temperature in 1/64 K: half the bytes, resolution
     1 mm / 0.016 K), "float32" keeps the simulator's floats bit-exact; both zstd-compressed.
+    `raw_every`: keep every n-th raw frame (1: all, at the camera rate; 3: 10 Hz of 30, the
+    policy's rate). Each kept frame is lossless; the raw topics are two thirds of a file
+    (docs/recording.md, "Sizes"), and the LWIR sensor's own noise bounds how small a lossless
+    frame can be, so the rate is the setting that makes a recording affordable.
     Messages wait up to `reorder_window_s` of log time so that the file is in log-time order
     (recorder/writer.py). A chunk holds less than `chunk_max_duration_s` of log time (or
     `chunk_max_bytes`) and is flushed to the OS as it closes, so a killed process loses at
@@ -32,6 +36,7 @@ class RecorderConfig:
     jpeg_quality: int = 90
     record_raw: bool = True
     raw_format: str = "uint16"
+    raw_every: int = 1
     # chunks and crash safety
     chunk_max_duration_s: float = 0.5
     reorder_window_s: float = 0.25
@@ -51,6 +56,15 @@ class RecorderConfig:
         if self.raw_format not in RAW_FORMATS:
             raise RecorderInputError(
                 f"RecorderConfig.raw_format {self.raw_format!r}; accepted: {list(RAW_FORMATS)}"
+            )
+        if (
+            isinstance(self.raw_every, bool)
+            or not isinstance(self.raw_every, int)
+            or not (1 <= self.raw_every <= 1000)
+        ):
+            raise RecorderInputError(
+                f"RecorderConfig.raw_every {self.raw_every!r}; accepted: an integer 1..1000 "
+                "(1 keeps every raw frame)"
             )
         if not 1 <= self.jpeg_quality <= 100:
             raise RecorderInputError(

@@ -17,6 +17,7 @@ from typing import IO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Chunk, ChunkIndex, Message, Metadata
 from mcap.stream_reader import breakup_chunk
@@ -25,7 +26,7 @@ from recorder import codec, topics
 from recorder.errors import EpisodeFileError, RecorderInputError
 from recorder.messages import ActionSample, JointSample, SafetySample, Sample
 from recorder.metadata import EpisodeMeta
-from recorder.probe import probe
+from recorder.probe import MAGIC, probe
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,23 @@ class EpisodeReader:
 
     @classmethod
     def open(cls, path: str | Path) -> EpisodeReader:
+        """Open a finished episode; a file that is not one raises EpisodeFileError saying why.
+
+        A sound file is read once (its summary is most of the cost of opening: 2,400 chunk
+        indexes in a 10-minute episode); `probe` runs only to name what is wrong."""
         path = Path(path)
+        try:
+            stream = open(path, "rb")  # noqa: SIM115 - handed to the reader, which closes it
+        except OSError:
+            stream = None
+        if stream is not None:
+            try:
+                if stream.read(len(MAGIC)) == MAGIC:
+                    stream.seek(0)
+                    return cls(path, stream)
+            except (McapError, EpisodeFileError, OSError, ValueError, EOFError, KeyError):
+                pass
+            stream.close()
         info = probe(path)
         if info.problem and not info.problem.startswith("unknown schema"):
             raise EpisodeFileError(f"{path.name}: {info.problem}")

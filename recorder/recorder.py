@@ -59,6 +59,7 @@ class Recorder:
         self._ep: EpisodeWriter | None = None
         self._last_t: dict[str, int] = {}
         self._static_tf: dict[str, tuple[str, np.ndarray]] = {}
+        self._raw_seen: dict[str, int] = {}  # raw frames offered per topic (raw_every)
         self._stopped: str | None = None
         self._finalized = False
 
@@ -94,6 +95,7 @@ class Recorder:
         self._ep = EpisodeWriter(part, fd, meta, self.config)
         self._last_t = {}
         self._static_tf = {}
+        self._raw_seen = {}
         self._stopped = None
         log.info("recording %s", part)
         return part
@@ -205,7 +207,10 @@ class Recorder:
                         raise RecorderInputError(
                             f"{topic} image must be (H, W) float32, got {a.shape}"
                         )
-                    ok &= self._submit(("raw", topic, t_ns, frame, a), a.nbytes)
+                    seen = self._raw_seen.get(topic, 0)
+                    self._raw_seen[topic] = seen + 1
+                    if seen % self.config.raw_every == 0:  # the first frame always
+                        ok &= self._submit(("raw", topic, t_ns, frame, a), a.nbytes)
         return ok
 
     def add_calibration(

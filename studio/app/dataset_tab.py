@@ -11,6 +11,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from recorder.export.frames import ExportConfig
 from recorder.maintenance import FOREIGN
 from recorder.timeline import Timeline, episode_timeline
 from studio.app.control import Control, Shared, from_client, set_value
+from studio.app.episode_list import DEFAULT_SORT, SORTS, Thumbnails, shown, table
 from studio.app.episode_view import EpisodeView
 from studio.app.fields import plain
 from studio.app.jobs import Worker
@@ -50,18 +52,6 @@ class ExportCancelledError(Exception):
     pass
 
 
-def table(rows: list[EpisodeRow]) -> str:
-    if not rows:
-        return "*No episodes yet: record one in the Teleop tab.*"
-    lines = ["| episode | scenario | prompt | s | label | operator |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(
-            f"| {r.episode_id[-6:]} | {r.scenario} | {plain(r.prompt[:28])} | {r.duration_s:.1f} | "
-            f"{r.label} | {plain(r.operator[:12])} |"
-        )
-    return "\n".join(lines)
-
-
 class DatasetTab:
     def __init__(
         self,
@@ -80,7 +70,8 @@ class DatasetTab:
             "episodes": Dataset.open(data.episodes),
             "replays": Dataset.open(data.replays),
         }
-        self._rows: list[EpisodeRow] = []
+        self._rows: list[EpisodeRow] = []  # the ones the filter shows, in its order
+        self._thumbs = Thumbnails()
         self._review: EpisodeView | None = None
         self._timeline: Timeline | None = None
         self._loaded: str | None = None  # the episode the review shows (or is opening)
@@ -89,7 +80,15 @@ class DatasetTab:
         gui = server.gui
         self.folder = gui.add_dropdown("Folder", tuple(self._datasets), initial_value="episodes")
         self.refresh_btn = gui.add_button("Refresh", icon=viser.Icon.REFRESH)
-        self.list_md = gui.add_markdown("")
+        self.filter = gui.add_text(
+            "Filter", initial_value="", hint="words to match: scenario, label, operator, prompt"
+        )
+        self.sort = gui.add_dropdown("Sort", tuple(SORTS), initial_value=DEFAULT_SORT)
+        self.list_md = gui.add_html("")  # the table (studio/app/episode_list.py escapes it)
+        self.bulk = {
+            ok: gui.add_button(f"Label all shown: {name}", color="gray")
+            for ok, name in ((True, "success"), (False, "failure"))
+        }
         self.pick = gui.add_dropdown("Episode", (NONE,))
         self.details = gui.add_markdown("")
         with gui.add_folder("Review"):
@@ -144,6 +143,10 @@ class DatasetTab:
         ok = self.control.allowed
         self.folder.on_update(lambda e: self.request_refresh())
         self.refresh_btn.on_click(lambda e: self.request_refresh())
+        self._filter = Shared(self.filter, self.control, lambda e: self.request_refresh())
+        self._sort = Shared(self.sort, self.control, lambda e: self.request_refresh())
+        for success, button in self.bulk.items():
+            button.on_click(partial(self._confirm_bulk, success=success))
         # only the holder drives the shared review; server-side sets (refresh, playback) pass
         self._pick = Shared(self.pick, self.control, from_client(lambda e: self._load()))
         self._time = Shared(
@@ -215,6 +218,44 @@ class DatasetTab:
             if ok(e):
                 self._cancel_export.set()
 
+    def _confirm_bulk(self, e: Any, *, success: bool) -> None:
+        """Ask the clicking client to confirm labelling every episode the list shows."""
+        if not self.control.allowed(e) or e.client is None:
+            return
+        ids = [r.episode_id for r in self._rows]
+        label = "success" if success else "failure"
+        if not ids:
+            self.state.notify(
+                "Nothing to label", "the filter shows no episode", client_id=e.client_id
+            )
+            return
+        with e.client.gui.add_modal(f"Label {len(ids)} episodes {label}?") as modal:
+            first = ids[0] + (" ..." if len(ids) > 1 else "")
+            e.client.gui.add_markdown(
+                f"The {len(ids)} episodes the list shows ({first}) become *{label}*; "
+                "their notes stay."
+            )
+            yes = e.client.gui.add_button(
+                f"Label {len(ids)} {label}", color="green" if success else "red"
+            )
+            no = e.client.gui.add_button("Cancel")
+
+        @yes.on_click
+        def _(_: Any) -> None:
+            modal.close()
+            self.worker.submit(
+                "Label", lambda: self._bulk_label(ids, success), client_id=e.client_id
+            )
+
+        no.on_click(lambda _: modal.close())
+
+    def _bulk_label(self, ids: list[str], success: bool) -> None:
+        for ref in ids:
+            self.dataset.label(ref, success=success)
+        label = "success" if success else "failure"
+        self.state.notify("Labelled", f"{len(ids)} episodes {label}", color="green")
+        self.refresh()
+
     # ---- worker jobs -------------------------------------------------------------------------
     def dataset_delete(self, ref: str) -> Path:
         moved = self.dataset.delete(ref)
@@ -248,21 +289,21 @@ class DatasetTab:
 
     def refresh(self) -> None:
         """(worker) Re-read the catalog (indexes files it has not seen) and redraw the list."""
-        rows, attention = self.dataset.episodes()
-        self._rows = rows
+        every, attention = self.dataset.episodes()
+        rows = self._rows = shown(every, self.filter.value, self.sort.value)
         problems = sum(f.status != FOREIGN for f in attention)
         foreign = len(attention) - problems
-        repair = f"\n\n{problems} file(s) need `safenight dataset check --repair`"
-        self.list_md.content = (
-            table(rows)
-            + (repair if problems else "")
-            + (
-                f"\n\n{foreign} other MCAP file(s) here are not Safe-Night episodes "
-                "(`safenight dataset list` says what they hold)"
-                if foreign
-                else ""
+        notes = []
+        if problems:
+            notes.append(f"{problems} file(s) need <code>safenight dataset check --repair</code>")
+        if foreign:
+            notes.append(
+                f"{foreign} other MCAP file(s) here are not Safe-Night episodes "
+                "(<code>safenight dataset list</code> says what they hold)"
             )
-        )
+        self.list_md.content = table(
+            rows, len(every), lambda r: self._thumbs.get(self.dataset.path(r))
+        ) + "".join(f'<p style="font-size:0.8em;padding:0 0.75em">{n}</p>' for n in notes)
         ids = tuple(r.episode_id for r in rows) or (NONE,)
         current = self.pick.value
         self.pick.options = ids
@@ -284,12 +325,13 @@ class DatasetTab:
             self.details.content = ""
             return
         trim = f"{row.trim_start_s or 0:.1f} - {row.trim_end_s or row.duration_s:.1f} s"
-        rates = {k.rsplit("/", 1)[-1]: v for k, v in row.messages.items() if "joint" in k}
+        hz = {k: v / row.duration_s for k, v in row.messages.items()} if row.duration_s else {}
+        rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in sorted(hz.items()) if v >= 1) or "-"
         self.details.content = (
             f"**{row.episode_id}** · {row.scenario}/{row.variant} · {row.lighting} · "
             f"*{plain(row.prompt)}*  \nlabel **{row.label}** · trim {trim} · "
             f"note: {plain(row.note) if row.note else '-'}  \n"
-            f"messages: {rates}"
+            f"{rates}"
         )
 
     def _load(self, *, switch_view: bool = True) -> None:

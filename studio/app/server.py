@@ -56,6 +56,7 @@ class StudioServer:
         pane_hz: float = PANE_HZ,
         pane_port: int | None = None,
         bench: BenchConfig | None = None,
+        recorder: RecorderConfig | None = None,
     ):
         if host not in LOCAL_HOSTS:
             log.warning("serving on %s: the page has no authentication", host)
@@ -83,7 +84,7 @@ class StudioServer:
         self.control = Control(self.server)
         cfg = config or WorldConfig("hot_cold")
         self.recording = LiveRecording(
-            Recorder.create(self.data.episodes, config=RecorderConfig()), self._saved
+            Recorder.create(self.data.episodes, config=recorder or RecorderConfig()), self._saved
         )
         self.physics = PhysicsThread(self.state, cfg, self.recording)
         gui = self.server.gui

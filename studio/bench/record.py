@@ -1,4 +1,6 @@
-"""`safenight bench record --json`: recorder throughput, control-loop stalls, size, seek, export.
+"""`safenight bench record --json`: recorder throughput, control-loop stalls, size, seek, export;
+the sizes of a rendered scripted demonstration per storage choice and a 10-minute episode's
+seek (studio/bench/record_sizes.py; not with --quick).
 
 Figures only; no assertion. Stalls are the wall time of one control tick's add_* calls (master,
 slave command, slave state, action) in a loop paced at 1 kHz while a sensor thread adds camera
@@ -85,6 +87,8 @@ def bench_record(*, quick: bool = False) -> dict[str, Any]:
                 exports[name] = exp
 
         stall = _stall(Path(tmp) / "stall", 2.0 if quick else 5.0)
+    from studio.bench.record_sizes import long_seek, scripted_sizes  # renders: MuJoCo, EGL
+
     return {
         "episode_s": duration,
         "image_size": [224, 224],
@@ -101,4 +105,6 @@ def bench_record(*, quick: bool = False) -> dict[str, Any]:
         "export_frames_per_s": exports["lerobot"].frames_per_s,  # v2.1
         "export_v3_frames_per_s": exports["lerobot-v3"].frames_per_s,
         **stall,
+        "scripted": scripted_sizes(quick=quick),  # a rendered demonstration, each choice
+        **({} if quick else long_seek(10.0)),
     }

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 from studio.cluster.ray_pool import GIB, Resources, stream
 
 if TYPE_CHECKING:
+    from recorder import RecorderConfig
     from recorder.sidecar import Labels
     from studio.sim.scene import WorldConfig
     from studio.teleop.episode import EpisodeOutcome
@@ -27,14 +28,14 @@ EPISODE_RESOURCES = Resources(num_cpus=1.0, memory_bytes=2 * GIB)
 
 
 def record_episode(
-    config: WorldConfig, sensors: bool
+    config: WorldConfig, sensors: bool, recorder_config: RecorderConfig
 ) -> tuple[EpisodeOutcome, bytes, Labels | None]:
     """One scripted demonstration on a Ray worker (the function Ray runs)."""
-    from recorder import Recorder, RecorderConfig, sidecar
+    from recorder import Recorder, sidecar
     from studio.teleop.episode import run_scripted_episode
 
     with tempfile.TemporaryDirectory(prefix="safenight-episode-") as tmp:
-        recorder = Recorder.create(tmp, config=RecorderConfig(on_backlog="block"))
+        recorder = Recorder.create(tmp, config=recorder_config)
         with recorder:
             outcome = run_scripted_episode(config, recorder=recorder, sensors=sensors)
         path = Path(tmp) / f"{outcome.episode_id}.mcap"
@@ -46,18 +47,20 @@ def collect(
     out: str | Path,
     *,
     sensors: bool = True,
+    recorder: RecorderConfig | None = None,
     on_episode: Callable[[EpisodeOutcome], None] | None = None,
 ) -> Iterator[EpisodeOutcome]:
     """Record `configs` on the cluster `studio.cluster.ray_pool.connect` joined into the
     dataset `out`; yields each outcome, with its id in `out`, in the order of `configs`.
     Episodes that finish early wait in memory for those before them: at most the tasks in
     flight (twice the cluster's CPUs, `ray_pool.stream`)."""
-    from recorder import Dataset
+    from recorder import Dataset, RecorderConfig
 
     waiting: dict[int, tuple[Any, bytes, Any]] = {}
     nxt = 0
     with Dataset.open(out, create=True) as dataset:
-        calls = [(c, sensors) for c in configs]
+        rc = recorder or RecorderConfig(on_backlog="block")
+        calls = [(c, sensors, rc) for c in configs]
         for i, result in stream(record_episode, calls, EPISODE_RESOURCES):
             waiting[i] = result
             while nxt in waiting:

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from studio.cluster.ray_pool import cluster
 from studio.commands.ray_option import add_ray_option
+from studio.commands.recording_option import add_raw_every
 from studio.errors import StudioError
 
 if TYPE_CHECKING:
@@ -58,6 +59,7 @@ def register(sub: Any) -> None:
         "--no-sensors", action="store_true", help="skip camera frames (joint streams only)"
     )
     add_ray_option(p, "the episodes")
+    add_raw_every(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
@@ -149,7 +151,10 @@ def run(args: argparse.Namespace) -> int:
     ):
         task = bar.add_task(f"collect {args.scenario}", total=len(configs), ok=0)
         sensors, ray = not args.no_sensors, args.ray is not None
-        for outcome in record_episodes(configs, args.out, sensors=sensors, ray=ray):
+        episodes = record_episodes(
+            configs, args.out, sensors=sensors, ray=ray, raw_every=args.raw_every
+        )
+        for outcome in episodes:
             outcomes.append(outcome)
             bar.update(task, advance=1, ok=sum(o.success for o in outcomes))
     summary = {

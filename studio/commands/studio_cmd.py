@@ -10,6 +10,8 @@ import logging
 import signal
 from typing import Any
 
+from studio.commands.recording_option import add_raw_every
+
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
@@ -32,6 +34,7 @@ def register(sub: Any) -> None:
         help="bench description file (TOML, docs/hardware.md): real or synthetic cameras in "
         "place of the simulator's (default: all simulated)",
     )
+    add_raw_every(p)
     p.set_defaults(func=run)
 
 
@@ -50,6 +53,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from recorder import RecorderConfig
     from studio.app.server import StudioServer
     from studio.sim.scenarios import scenario_class
     from studio.sim.scene import WorldConfig
@@ -75,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         data_dir=args.data,
         pane_port=args.pane_port,
         bench=bench,
+        recorder=RecorderConfig(raw_every=args.raw_every),
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "

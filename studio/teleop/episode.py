@@ -105,16 +105,22 @@ def run_scripted_episode(
 
 
 def record_episodes(
-    configs: Sequence[WorldConfig], out: str | Path, *, sensors: bool = True, ray: bool = False
+    configs: Sequence[WorldConfig],
+    out: str | Path,
+    *,
+    sensors: bool = True,
+    ray: bool = False,
+    raw_every: int = 1,
 ) -> Iterator[EpisodeOutcome]:
     """The outcomes of recording scripted demonstrations of `configs` into the dataset `out`,
     in order: here, one after another, or as Ray tasks on the cluster this process joined
-    (`ray`; `studio.cluster.episodes`)."""
+    (`ray`; `studio.cluster.episodes`). raw_every: `RecorderConfig.raw_every`."""
+    config = RecorderConfig(on_backlog="block", raw_every=raw_every)
     if ray:
         from studio.cluster.episodes import collect
 
-        yield from collect(configs, out, sensors=sensors)
+        yield from collect(configs, out, sensors=sensors, recorder=config)
         return
-    with Recorder.create(out, config=RecorderConfig(on_backlog="block")) as recorder:
+    with Recorder.create(out, config=config) as recorder:
         for cfg in configs:
             yield run_scripted_episode(cfg, recorder=recorder, sensors=sensors)

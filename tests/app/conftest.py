@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -24,6 +25,13 @@ from studio.bench.studio import ARGS as CHROMIUM_ARGS  # one set of launch flags
 from studio.bench.studio import CHROMIUM
 
 ARTIFACTS = Path(os.environ.get("STUDIO_TEST_ARTIFACTS", Path(__file__).parent / "artifacts"))
+
+
+def text_input(page: object, label: str) -> object:
+    """viser's text inputs are not tied to their <label> (no id), so find the input next to it."""
+    exact = re.compile(f"^{re.escape(label)}$")
+    lab = page.locator("label").filter(has_text=exact).first  # type: ignore[attr-defined]
+    return lab.locator("xpath=ancestor::*[.//input][1]//input").first
 
 
 def free_port() -> int:

@@ -27,7 +27,7 @@ from studio.teleop.episode import episode_meta
 from studio.teleop.session import TeleopSession
 from studio.teleop.sink import offer_episode_start
 
-from .conftest import Studio
+from .conftest import Studio, text_input
 
 pytestmark = pytest.mark.slow
 TIPPED_S = 6.0  # long enough to measure 1x and then 2x playback without wrapping
@@ -254,4 +254,38 @@ def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
     end = np.array(page.evaluate(pose))
     truth = np.asarray(tipped["quat"])
     assert min(np.abs(end - truth).max(), np.abs(end + truth).max()) < 0.02, (end, truth)
+    page.close()
+
+
+def test_the_filter_narrows_the_list_and_bulk_labelling_labels_only_what_it_shows(
+    browser: object, studio: Studio
+) -> None:
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    page.get_by_role("tab", name="Dataset").click()
+    _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the list did not show")
+    box = text_input(page, "Filter")
+    box.fill("MIRROR")  # type: ignore[attr-defined]
+    box.press("Enter")  # type: ignore[attr-defined]
+    _until(lambda: "2 of 3 episodes" in page.inner_text("body"), "the filter did not narrow")
+    page.get_by_label("Episode").first.click()
+    options = page.get_by_role("option").all_inner_texts()
+    page.keyboard.press("Escape")
+    assert options == ["episode_000000", "episode_000001"], options  # the shown ones only
+    page.get_by_role("button", name="Label all shown: failure").click()
+    page.get_by_role("button", name="Label 2 failure").click()  # the confirmation
+    root = studio.data / "episodes"
+
+    def labels() -> dict[str, str]:
+        with Dataset.open(root) as ds:
+            return {r.episode_id: r.label for r in ds.catalog.rows()}
+
+    _until(lambda: labels()["episode_000001"] == "failure", "bulk labelling did not land")
+    got = labels()
+    assert got["episode_000000"] == "failure" and got["episode_000002"] != "failure", got
+    box.fill("")  # type: ignore[attr-defined]
+    box.press("Enter")  # type: ignore[attr-defined]
+    _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the filter did not clear")
     page.close()

@@ -20,7 +20,7 @@ import pytest
 from recorder import Dataset, EpisodeReader
 from studio.bench.studio import COUNT_PANE_UPDATES, READ_COUNTS, pane_frames
 
-from .conftest import Studio, pixels, screenshot
+from .conftest import Studio, pixels, screenshot, text_input
 
 pytestmark = pytest.mark.slow
 T_UI = 90_000  # ms; the machine is shared, software WebGL is slow
@@ -64,13 +64,6 @@ def tab(page: object, name: str) -> None:
 def pick(page: object, label: str, option: str, nth: int = 0) -> None:
     page.get_by_label(label).nth(nth).click()  # type: ignore[attr-defined]
     page.get_by_role("option", name=option, exact=True).click()  # type: ignore[attr-defined]
-
-
-def text_input(page: object, label: str) -> object:
-    """viser's text inputs are not tied to their <label> (no id), so find the input next to it."""
-    exact = re.compile(f"^{re.escape(label)}$")
-    lab = page.locator("label").filter(has_text=exact).first  # type: ignore[attr-defined]
-    return lab.locator("xpath=ancestor::*[.//input][1]//input").first
 
 
 def wait_text(page: object, text: str, timeout_s: float = 90) -> None:

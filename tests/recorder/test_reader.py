@@ -101,6 +101,24 @@ def test_raw_float32_is_stored_bit_exact(root: Path) -> None:
     assert t.tobytes() == temp.tobytes() and d.tobytes() == depth.tobytes()
 
 
+def test_raw_every_keeps_every_nth_raw_frame_exactly_and_every_view(root: Path) -> None:
+    rng = np.random.default_rng(4)
+    temps = rng.normal(30.0, 5.0, size=(10, 4, 6)).astype(np.float32)
+    view = np.zeros((4, 6, 3), np.uint8)
+    with Recorder.create(root, config=RecorderConfig(raw_every=3, raw_format="float32")) as rec:
+        rec.begin_episode(example_meta())
+        for k in range(10):
+            rec.add_camera_frames(k * 33_000_000, rgb=view, temperature_c=temps[k])
+        ep = rec.save_episode()
+    with EpisodeReader.open(ep.path) as r:
+        raw = list(r.iter_topic(topics.THERMAL_TEMPERATURE))
+        o = r.time_origin_ns
+        assert r.topics[topics.CAMERA_RGB].count == 10  # the views are all kept
+    assert [s.t_ns - o for s in raw] == [0, 99_000_000, 198_000_000, 297_000_000]
+    for s, k in zip(raw, (0, 3, 6, 9), strict=True):
+        assert isinstance(s, RawSample) and s.values.tobytes() == temps[k].tobytes()
+
+
 def test_transforms_round_trip_as_4x4_poses(make_episode: MakeEpisode) -> None:
     ep = make_episode(0.2)
     with EpisodeReader.open(ep.path) as r:

@@ -67,6 +67,8 @@ def test_discarded_episode_goes_to_trash(root: Path) -> None:
     [
         ({"image_format": "bmp"}, "'bmp'"),
         ({"jpeg_quality": 0}, "0"),
+        ({"raw_every": 0}, "raw_every 0"),
+        ({"raw_every": 2.5}, "2.5"),
         ({"chunk_max_duration_s": 2.0}, "2.0"),
         ({"on_backlog": "drop"}, "'drop'"),
     ],
