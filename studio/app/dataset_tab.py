@@ -1,8 +1,10 @@
 """The Dataset tab: the catalog's episodes, a scrubber that replays one from its MCAP file, and
 labelling (success / failure, note, trim), delete to trash/, and export to LeRobot.
 
-Callbacks queue jobs on the tab's workers (catalog edits and review on one, export on another);
-the workers use `recorder.Dataset` / `EpisodeReader` / the exporters as the CLI does.
+Callbacks queue jobs on the tab's workers (catalog edits and review on one, export on another:
+studio/app/export_panel.py; the list: studio/app/episode_list.py; the plots:
+studio/app/timeline_plots.py); the workers use `recorder.Dataset` / `EpisodeReader` / the
+exporters as the CLI does.
 """
 
 from __future__ import annotations
@@ -19,21 +21,18 @@ import viser
 
 from recorder import Dataset
 from recorder.catalog import EpisodeRow
-from recorder.export import FORMATS
-from recorder.export.formats import exporter
-from recorder.export.frames import ExportConfig
 from recorder.maintenance import FOREIGN
 from recorder.timeline import Timeline, episode_timeline
+from studio.app import episode_list as listing
 from studio.app.control import Control, Shared, from_client, set_value
-from studio.app.episode_list import DEFAULT_SORT, SORTS, Thumbnails, shown, table
 from studio.app.episode_view import EpisodeView
+from studio.app.export_panel import ExportPanel
 from studio.app.fields import plain
 from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir, clean_text
 from studio.app.state import StudioState
 from studio.app.timeline_plots import TimelinePlots
-from studio.errors import StudioError
 
 log = logging.getLogger(__name__)
 NONE = "(none)"
@@ -43,13 +42,6 @@ SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4.0}
 FRAME_S = 1.0 / 30.0  # one camera frame
 REVIEW_VIEWS = ("rgb", "thermal", "depth")
 PANE_KEYS = tuple(f"review_{v}" for v in REVIEW_VIEWS)  # on the pane stream
-
-
-_FORMAT_HINT = "; ".join(f"{name}: {what}" for name, what in FORMATS.items())
-
-
-class ExportCancelledError(Exception):
-    pass
 
 
 class DatasetTab:
@@ -65,25 +57,25 @@ class DatasetTab:
         self.stream = panes
         self.on_view: Callable[[], None] = lambda: None
         self.worker = Worker("dataset-review", state)
-        self.exporter = Worker("dataset-export", state)
         self._datasets = {
             "episodes": Dataset.open(data.episodes),
             "replays": Dataset.open(data.replays),
         }
         self._rows: list[EpisodeRow] = []  # the ones the filter shows, in its order
-        self._thumbs = Thumbnails()
+        self._thumbs = listing.Thumbnails()
         self._review: EpisodeView | None = None
         self._timeline: Timeline | None = None
         self._loaded: str | None = None  # the episode the review shows (or is opening)
         self._visible = False
-        self._cancel_export = threading.Event()
         gui = server.gui
         self.folder = gui.add_dropdown("Folder", tuple(self._datasets), initial_value="episodes")
         self.refresh_btn = gui.add_button("Refresh", icon=viser.Icon.REFRESH)
         self.filter = gui.add_text(
             "Filter", initial_value="", hint="words to match: scenario, label, operator, prompt"
         )
-        self.sort = gui.add_dropdown("Sort", tuple(SORTS), initial_value=DEFAULT_SORT)
+        self.sort = gui.add_dropdown(
+            "Sort", tuple(listing.SORTS), initial_value=listing.DEFAULT_SORT
+        )
         self.list_md = gui.add_html("")  # the table (studio/app/episode_list.py escapes it)
         self.bulk = {
             ok: gui.add_button(f"Label all shown: {name}", color="gray")
@@ -111,17 +103,7 @@ class DatasetTab:
             self.apply_trim = gui.add_button("Apply trim")
             self.delete = gui.add_button("Delete (to trash/)", color="gray", icon=viser.Icon.TRASH)
         with gui.add_folder("Export to LeRobot"):
-            self.export_name = gui.add_text("Export name", initial_value="lerobot")
-            self.export_format = gui.add_dropdown(
-                "Format", tuple(FORMATS), initial_value="lerobot", hint=_FORMAT_HINT
-            )
-            self.export_all = gui.add_checkbox(
-                "All episodes (not only success)", initial_value=False
-            )
-            self.export_btn = gui.add_button("Export", icon=viser.Icon.FILE_EXPORT)
-            self.export_cancel = gui.add_button("Cancel export", disabled=True)
-            self.export_bar = gui.add_progress_bar(0.0)
-            self.export_md = gui.add_markdown("")
+            self.export = ExportPanel(gui, state, control, data, lambda: self.dataset)
         # review keys: they act on the episode picked in this tab
         self._keys = {
             "S": gui.add_command("Label the picked episode a success", hotkey="S"),
@@ -200,54 +182,15 @@ class DatasetTab:
         self.save_prompt.on_click(edit("Prompt", self._write_prompt))
         self.delete.on_click(edit("Delete", self.dataset_delete))
 
-        @self.export_btn.on_click
-        def _(e: Any) -> None:
-            if not ok(e):
-                return
-            try:
-                out = self.data.child(self.data.exports, self.export_name.value)
-            except StudioError as exc:
-                self.state.notify("Export not started", str(exc), client_id=e.client_id)
-                return
-            self._cancel_export.clear()
-            self.export_btn.disabled, self.export_cancel.disabled = True, False
-            self.exporter.submit("Export", lambda: self._export(out), client_id=e.client_id)
-
-        @self.export_cancel.on_click
-        def _(e: Any) -> None:
-            if ok(e):
-                self._cancel_export.set()
-
     def _confirm_bulk(self, e: Any, *, success: bool) -> None:
-        """Ask the clicking client to confirm labelling every episode the list shows."""
         if not self.control.allowed(e) or e.client is None:
             return
         ids = [r.episode_id for r in self._rows]
-        label = "success" if success else "failure"
         if not ids:
-            self.state.notify(
-                "Nothing to label", "the filter shows no episode", client_id=e.client_id
-            )
+            self.state.notify("Nothing to label", "the filter shows none", client_id=e.client_id)
             return
-        with e.client.gui.add_modal(f"Label {len(ids)} episodes {label}?") as modal:
-            first = ids[0] + (" ..." if len(ids) > 1 else "")
-            e.client.gui.add_markdown(
-                f"The {len(ids)} episodes the list shows ({first}) become *{label}*; "
-                "their notes stay."
-            )
-            yes = e.client.gui.add_button(
-                f"Label {len(ids)} {label}", color="green" if success else "red"
-            )
-            no = e.client.gui.add_button("Cancel")
-
-        @yes.on_click
-        def _(_: Any) -> None:
-            modal.close()
-            self.worker.submit(
-                "Label", lambda: self._bulk_label(ids, success), client_id=e.client_id
-            )
-
-        no.on_click(lambda _: modal.close())
+        job = partial(self._bulk_label, ids, success)
+        listing.confirm_bulk(e.client, ids, success, lambda: self.worker.submit("Label", job))
 
     def _bulk_label(self, ids: list[str], success: bool) -> None:
         for ref in ids:
@@ -290,7 +233,7 @@ class DatasetTab:
     def refresh(self) -> None:
         """(worker) Re-read the catalog (indexes files it has not seen) and redraw the list."""
         every, attention = self.dataset.episodes()
-        rows = self._rows = shown(every, self.filter.value, self.sort.value)
+        rows = self._rows = listing.shown(every, self.filter.value, self.sort.value)
         problems = sum(f.status != FOREIGN for f in attention)
         foreign = len(attention) - problems
         notes = []
@@ -301,7 +244,7 @@ class DatasetTab:
                 f"{foreign} other MCAP file(s) here are not Safe-Night episodes "
                 "(<code>safenight dataset list</code> says what they hold)"
             )
-        self.list_md.content = table(
+        self.list_md.content = listing.table(
             rows, len(every), lambda r: self._thumbs.get(self.dataset.path(r))
         ) + "".join(f'<p style="font-size:0.8em;padding:0 0.75em">{n}</p>' for n in notes)
         ids = tuple(r.episode_id for r in rows) or (NONE,)
@@ -390,40 +333,13 @@ class DatasetTab:
                 set_value(self.time, round(t, 2))  # server-side: no event, so seek here
                 self._seek(t)
 
-    def _export(self, out: Path) -> None:
-        labels = ("success", "failure", "unlabelled") if self.export_all.value else ("success",)
-
-        def progress(row: EpisodeRow, done: int, total: int) -> None:
-            set_value(self.export_bar, 100.0 * done / total)
-            self.export_md.content = f"{done}/{total} episodes ({row.episode_id})"
-            if self._cancel_export.is_set():
-                raise ExportCancelledError(
-                    f"cancelled after {done}/{total} episodes; partial folder {out}"
-                )
-
-        t0 = time.monotonic()
-        try:
-            set_value(self.export_bar, 0.0)
-            write = exporter(self.export_format.value)
-            s = write(self.dataset, out, ExportConfig(labels=labels), progress)
-            self.export_md.content = f"wrote {s.episodes} episodes, {s.frames} frames to `{out}`"
-            self.state.notify(
-                "Export finished", f"{out} in {time.monotonic() - t0:.1f} s", color="green"
-            )
-        except ExportCancelledError as exc:
-            self.export_md.content = str(exc)
-            self.state.notify("Export cancelled", str(exc), color="yellow")
-        finally:
-            self.export_btn.disabled, self.export_cancel.disabled = False, True
-
     def set_visible(self, visible: bool) -> None:
         self._visible = visible
         if self._review is not None:
             self._review.view.visible = visible
 
     def close(self) -> None:
-        self._cancel_export.set()
-        self.exporter.close()
+        self.export.close()
         self.worker.close()
         self._unload()
         for ds in self._datasets.values():

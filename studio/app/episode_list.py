@@ -14,6 +14,7 @@ from html import escape
 from pathlib import Path
 
 import cv2
+import viser
 
 from recorder import EpisodeReader, topics
 from recorder.catalog import EpisodeRow
@@ -116,3 +117,26 @@ def table(rows: list[EpisodeRow], total: int, thumb: Callable[[EpisodeRow], str 
         f'<table style="border-collapse:collapse;width:100%"><tr>{head}</tr>{"".join(body)}'
         "</table></div>"
     )
+
+
+def confirm_bulk(
+    client: viser.ClientHandle, ids: list[str], success: bool, on_yes: Callable[[], None]
+) -> None:
+    """A dialog on `client` only: label the `ids` the list shows? `on_yes` if confirmed."""
+    label = "success" if success else "failure"
+    with client.gui.add_modal(f"Label {len(ids)} episodes {label}?") as modal:
+        first = ids[0] + (" ..." if len(ids) > 1 else "")
+        client.gui.add_markdown(
+            f"The {len(ids)} episodes the list shows ({first}) become *{label}*; their notes stay."
+        )
+        yes = client.gui.add_button(
+            f"Label {len(ids)} {label}", color="green" if success else "red"
+        )
+        no = client.gui.add_button("Cancel")
+
+    @yes.on_click
+    def _(_: object) -> None:
+        modal.close()
+        on_yes()
+
+    no.on_click(lambda _: modal.close())

@@ -10,6 +10,7 @@ coder gets a raw frame below h bits per pixel, whatever the scene.
 
 from __future__ import annotations
 
+import gc
 import math
 import statistics
 import tempfile
@@ -80,6 +81,7 @@ def long_seek(minutes: float = 10.0) -> dict[str, float]:
         feed_episode(rec, minutes * 60.0)
         path = rec.save_episode().path
         rec.finalize()
+        gc.collect()  # the 10 minutes' garbage, else a collection lands inside one timing
         rng = np.random.default_rng(0)
         times = []
         for frac in rng.uniform(0, 1, 20):
