@@ -82,6 +82,7 @@ class StudioServer:
         self.panes = PaneStream(keys, host=host, port=pane_port)
         self.state = StudioState()
         self.control = Control(self.server)
+        self._yours: dict[int, tuple[Any, Any]] = {}  # client -> its own line, Take control
         cfg = config or WorldConfig("hot_cold")
         self.recording = LiveRecording(
             Recorder.create(self.data.episodes, config=recorder or RecorderConfig()), self._saved
@@ -91,7 +92,6 @@ class StudioServer:
         self.status = gui.add_markdown("starting...")
         self._shown: dict[tuple[str, str, int | None], float] = {}
         self.control_md = gui.add_markdown("")
-        self.take = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self.view = gui.add_dropdown("3D view", VIEWS, initial_value="live")
         self.camera = CameraPresets(self.server)  # moves only the clicking client's camera
         tabs = gui.add_tab_group()
@@ -117,6 +117,13 @@ class StudioServer:
         self.train.on_finished = self.replay.refresh_runs
         self._wire()
 
+    def _show_control(self, holder: int | None) -> None:
+        for cid, (you, take) in list(self._yours.items()):
+            held = cid == holder
+            state = "you hold control" if held else f"watching (client {holder} holds control)"
+            you.content = f"You are client **{cid}** · {state}"
+            take.visible = not held
+
     def _wire(self) -> None:
         self.control.on_change(  # first: a client may have connected while the page was built
             lambda holder: setattr(self.control_md, "content", f"Control: client **{holder}**")
@@ -124,19 +131,25 @@ class StudioServer:
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
-            self.control.connected(client.client_id)
-            client.gui.add_markdown(f"You are client **{client.client_id}**", order=-1)
+            cid = client.client_id
+            # each client's own line and button: the holder is not offered control it has
+            you = client.gui.add_markdown(f"You are client **{cid}**", order=-1)
+            take = client.gui.add_button(
+                "Take control", icon=viser.Icon.STEERING_WHEEL, order=-0.9, visible=False
+            )
+            take.on_click(lambda _: self.control.take(cid))
+            self._yours[cid] = (you, take)
+            self.control.connected(cid)
+            self._show_control(self.control.holder)
 
         @self.server.on_client_disconnect
         def _(client: viser.ClientHandle) -> None:
+            self._yours.pop(client.client_id, None)
             if self.control.disconnected(client.client_id) and self.recording.sink is not None:
                 log.info("the controlling client left mid-recording: saving the episode")
                 self.state.request_record("stop")
 
-        @self.take.on_click
-        def _(e: Any) -> None:
-            if e.client_id is not None:
-                self.control.take(e.client_id)
+        self.control.on_change(self._show_control)
 
         # the 3D view is everyone's: only the holder switches it (a watcher's pick is put back)
         self._view = Shared(self.view, self.control, lambda e: self._apply_view(self.view.value))

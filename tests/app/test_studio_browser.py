@@ -401,6 +401,33 @@ def test_a_watcher_cannot_switch_the_operators_view_or_review(
     assert "bench held" not in status, status
 
 
+def _take_shown(pg: object) -> bool:
+    return pg.get_by_role("button", name="Take control").is_visible()  # type: ignore[attr-defined]
+
+
+def test_take_control_is_offered_only_to_the_clients_without_it(
+    page: object, browser: object, studio: Studio
+) -> None:
+    wait_text(page, "you hold control")
+    assert not _take_shown(page)
+    other = browser.new_page()  # type: ignore[attr-defined]
+    try:
+        other.set_default_timeout(T_UI)
+        other.goto(studio.url)
+        other.get_by_text("sim t").first.wait_for()
+        wait_text(other, "watching (client")
+        assert _take_shown(other)
+        other.get_by_role("button", name="Take control").click()
+        wait_text(other, "you hold control")
+        wait_text(page, "watching (client")
+        assert _take_shown(page) and not _take_shown(other)
+        page.get_by_role("button", name="Take control").click()  # type: ignore[attr-defined]
+        wait_text(page, "you hold control")
+        assert not _take_shown(page)
+    finally:
+        other.close()
+
+
 def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     page: object, browser: object, studio: Studio, data: Path
 ) -> None:
