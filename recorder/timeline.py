@@ -123,3 +123,12 @@ def episode_timeline(reader: EpisodeReader, max_points: int = MAX_POINTS) -> Tim
         gripper_m=width,
         events=events,
     )
+
+
+def resample(tl: Timeline, t_s: np.ndarray) -> np.ndarray:
+    """The timeline's measured joints (N, 7) at times t_s [s from its start] by zero-order
+    hold; NaN after its end (two episodes of different lengths on one time axis)."""
+    i = np.clip(np.searchsorted(tl.t, t_s, side="right") - 1, 0, len(tl.t) - 1)
+    q = tl.q[i].astype(float)
+    q[np.asarray(t_s) > tl.duration_s + 1e-9] = np.nan
+    return q

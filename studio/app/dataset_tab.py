@@ -24,6 +24,7 @@ from recorder.catalog import EpisodeRow
 from recorder.maintenance import FOREIGN
 from recorder.timeline import Timeline, episode_timeline
 from studio.app import episode_list as listing
+from studio.app.compare import ComparePanel
 from studio.app.control import Control, Shared, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.export_panel import ExportPanel
@@ -91,6 +92,9 @@ class DatasetTab:
             self.frame_next = gui.add_button("Frame forward", icon=viser.Icon.PLAYER_TRACK_NEXT)
             self.panes = {v: gui.add_html(panes.pane_html(f"review_{v}", v)) for v in REVIEW_VIEWS}
             self.timeline = TimelinePlots(gui)
+            self.compare = ComparePanel(
+                gui, control, self.worker, self._datasets, lambda: self._timeline
+            )
         with gui.add_folder("Label"):
             self.success = gui.add_button("Success (S)", color="green", icon=viser.Icon.CHECK)
             self.failure = gui.add_button("Failure (F)", color="red", icon=viser.Icon.X)
@@ -252,6 +256,7 @@ class DatasetTab:
         self.pick.options = ids
         if current in ids:
             set_value(self.pick, current)
+        self.compare.options()
         self._details()
         if self.pick.value != NONE and self.pick.value != self._loaded:
             self._load(switch_view=False)  # the episode the dropdown shows is the one reviewed
@@ -301,6 +306,7 @@ class DatasetTab:
         self._show(0.0)  # the pictures first, then the plots (a long episode takes seconds)
         self._timeline = episode_timeline(self._review.reader)
         self.timeline.show(self._timeline, trim)
+        self.compare.redraw()
 
     def _unload(self) -> None:
         if self._review is not None:

@@ -15,12 +15,13 @@ import numpy as np
 import viser
 import viser.uplot as up
 
-from recorder.timeline import Timeline
+from recorder.timeline import Timeline, resample
 
 COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
 JOINTS_TITLE = "Joints [rad]: measured (solid), commanded (dashed)"
 ACTION_TITLE = "Action per step: translation [mm], rotation [deg]; finger width [cm]"
 EVENTS_TITLE = "Events"
+COMPARE_TITLE = "Compare joints [rad]"
 EVENT_LEVELS = {"gripper": 3.0, "intervention": 2.0, "trim": 1.0}
 EVENT_COLOURS = {"gripper": "#2ca02c", "intervention": "#d62728", "trim": "#7f7f7f"}
 EVENT_LABELS = {"gripper": "gripper", "intervention": "filter", "trim": "trim"}
@@ -147,3 +148,36 @@ class TimelinePlots:
         self.joints.data = (empty, *[nan] * 14)
         self.action.data = (empty, *[nan] * 7)
         self.events.data = events_data({}, 0.0)
+
+
+COMPARE_POINTS = 1000
+
+
+class CompareChart:
+    """Two episodes' measured joints on one time axis: the reviewed one solid, the other
+    dashed (hidden until something is compared)."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        nan = np.full(2, np.nan)
+        series = [_line(f"q{i + 1}", c) for i, c in enumerate(COLOURS)]
+        series += [_line(f"other q{i + 1}", c, dash=True) for i, c in enumerate(COLOURS)]
+        self.chart = gui.add_uplot(
+            (np.array([0.0, 1.0]), *[nan] * 14),
+            ({"label": "t [s]"}, *series),
+            title=COMPARE_TITLE,
+            scales=_x_scale(1.0),
+            legend={"show": True, "live": False},
+            height=HEIGHT_PX,
+            visible=False,
+        )
+
+    def show(self, a: Timeline, b: Timeline, b_name: str) -> None:
+        span = max(a.duration_s, b.duration_s)
+        t = np.linspace(0.0, span, COMPARE_POINTS)
+        self.chart.title = f"{COMPARE_TITLE}: this (solid), {b_name} (dashed)"
+        self.chart.scales = _x_scale(span)
+        self.chart.data = _f64(t, *resample(a, t).T, *resample(b, t).T)
+        self.chart.visible = True
+
+    def hide(self) -> None:
+        self.chart.visible = False

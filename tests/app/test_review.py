@@ -289,3 +289,33 @@ def test_the_filter_narrows_the_list_and_bulk_labelling_labels_only_what_it_show
     box.press("Enter")  # type: ignore[attr-defined]
     _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the filter did not clear")
     page.close()
+
+
+def test_a_second_episode_is_compared_on_one_time_axis(browser: object, studio: Studio) -> None:
+    root = studio.data / "episodes"
+    start_a, a = _file_series(root / "episode_000001.mcap")
+    start_b, b = _file_series(root / "episode_000000.mcap")
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    _review(page, "episode_000001")
+    page.get_by_label("Compare with").first.click()
+    page.get_by_role("option", name="episodes/episode_000000", exact=True).click()
+
+    def chart() -> list[list[float | None]] | None:
+        charts = page.evaluate(CHARTS)
+        return next((v for k, v in charts.items() if "episode_000000 (dashed)" in k), None)
+
+    _until(lambda: chart() is not None, "the comparison did not appear")
+    data = chart()
+    assert data is not None
+    x = np.array(data[0])
+    this, other = np.array(data[1:8], dtype=float).T, np.array(data[8:15], dtype=float).T
+    for k in (10, len(x) // 2):
+        t = x[k]
+        truth_a = _held(a["/slave/joint_states"], start_a + t * 1e9)
+        truth_b = _held(b["/slave/joint_states"], start_b + t * 1e9)
+        assert np.abs(this[k] - truth_a).max() < 0.02 and np.abs(other[k] - truth_b).max() < 0.02
+    assert np.abs(this - other)[np.isfinite(this - other)].max() > 0.01  # two different runs
+    page.close()
