@@ -8,6 +8,7 @@ browser redraw the 3D view, and until it has, the pane updates queued behind it 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import viser
@@ -16,6 +17,7 @@ from policy.safety.workcells import workcell
 from studio.app.overlays import ConstraintSurfaces, add_frustums
 from studio.app.scene_view import SceneView
 from studio.app.streaming import LiveFrame
+from studio.sim.clearance import Clearance, Touch
 from studio.sim.scene import MASTER_BASE_M, World
 from studio.sim.sensors import CameraModel
 
@@ -23,6 +25,8 @@ ROOT = "/world"
 SLAVE_LABEL_M = (0.0, 0.0, 1.05)  # above each arm's base [m]
 MASTER_LABEL_M = (MASTER_BASE_M[0], MASTER_BASE_M[1], 1.05)
 POSE_HZ = 7.5
+TOUCH_OBSTACLE_RGB = (230, 30, 30)  # the slave touches an obstacle the filter guards
+TOUCH_OBJECT_RGB = (255, 170, 0)  # anything else: a bottle in the fingers, the target
 
 
 def scenario_primitives(world: World) -> tuple:  # type: ignore[type-arg]
@@ -48,6 +52,9 @@ class LiveScene:
             cast_shadow=False, receive_shadow=False,
         )  # fmt: skip
         self._ghost_T: np.ndarray | None = None
+        self._clearance: Clearance | None = None
+        self._touch_cloud: Any = None
+        self._touched: tuple[tuple[float, ...], ...] = ()
         # which arm is which: the operator drives the master; the cameras and the task see the slave
         self.labels = [
             server.scene.add_label(
@@ -72,6 +79,8 @@ class LiveScene:
         for label in self.labels:
             label.visible = value
         self.ghost.visible = value
+        if self._touch_cloud is not None:
+            self._touch_cloud.visible = value
 
     def rebuild(self, world: World, cameras: dict[str, CameraModel]) -> None:
         if self.view is not None:
@@ -81,13 +90,38 @@ class LiveScene:
         self.constraints = ConstraintSurfaces(
             self.server, f"{ROOT}/constraints", scenario_primitives(world)
         )
+        self._clearance = Clearance(world)
+        self._show_touches([])
 
     def show(self, live: LiveFrame) -> None:
         now = time.monotonic()
         if self.view is not None and self._visible and now - self._posed_at >= self.pose_period_s:
             self._posed_at = now
             self.view.update(live.snapshot)
+            if self._clearance is not None:
+                self._show_touches(self._clearance.touches(live.snapshot))
             T = live.T_base_target
             if T is not None and (self._ghost_T is None or not np.array_equal(T, self._ghost_T)):
                 self._ghost_T = T.copy()  # the slave's base is the world origin
                 self.ghost.position = tuple(T[:3, 3])
+
+    def _show_touches(self, touches: list[Touch]) -> None:
+        """A point at each of the slave's contacts, red on an obstacle, amber on anything else;
+        sent only when they changed (each cloud makes the browser redraw)."""
+        key = tuple((*np.round(t.point, 3), t.obstacle) for t in touches)
+        if key == self._touched:
+            return
+        self._touched = key
+        if self._touch_cloud is not None:
+            self._touch_cloud.remove()
+            self._touch_cloud = None
+        if touches:
+            colours = [TOUCH_OBSTACLE_RGB if t.obstacle else TOUCH_OBJECT_RGB for t in touches]
+            self._touch_cloud = self.server.scene.add_point_cloud(
+                f"{ROOT}/touches",
+                points=np.array([t.point for t in touches], dtype=np.float32),
+                colors=np.array(colours, dtype=np.uint8),
+                point_size=0.02,
+                point_shape="circle",
+                visible=self._visible,
+            )

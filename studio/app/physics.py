@@ -24,6 +24,7 @@ from policy.safety.filter import SafetyFilter
 from studio.app.recording import LiveRecording
 from studio.app.state import Requests, StudioState
 from studio.errors import StudioError
+from studio.sim.clearance import Clearance
 from studio.sim.guard import scenario_filter
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import CameraModel
@@ -50,6 +51,7 @@ class PhysicsThread(threading.Thread):
         self._operator = "browser"
         self._filter_on = False  # kept across scenario changes
         self._distance: tuple[int, SafetyFilter] | None = None  # (generation, its filter)
+        self._clearance: tuple[int, Clearance] | None = None  # (generation, MuJoCo's contacts)
         self._rates = (time.perf_counter(), 0, 0)
         self.held = threading.Event()  # set while the bench holds (read by the sensor thread)
 
@@ -214,6 +216,7 @@ class PhysicsThread(threading.Thread):
             ),
             nearest_obstacle_m=nearest_m,
             nearest_pair=pair,
+            touching=self._touching(),
             generation=self.generation,
             held=held,
         )
@@ -227,6 +230,15 @@ class PhysicsThread(threading.Thread):
         h = f.barrier_values(self.world.slave_q())
         i, k = np.unravel_index(int(np.argmin(h)), h.shape)
         return float(h[i, k]), f"{f.part_names[i]} / {f.primitives[k].name}"
+
+    def _touching(self) -> str:
+        """What the slave touches now (MuJoCo's contacts), for the status bar."""
+        if self._clearance is None or self._clearance[0] != self.generation:
+            self._clearance = (self.generation, Clearance(self.world))
+        touches = self._clearance[1].touches(self.world.data)
+        pairs = sorted({(t.slave_geom.rsplit("/", 1)[-1], t.other, t.obstacle) for t in touches})
+        text = [f"{a} / {b}" + (" (obstacle)" if o else "") for a, b, o in pairs[:3]]
+        return ", ".join(text) + (" ..." if len(pairs) > 3 else "")
 
     def T_world_master_base(self) -> np.ndarray:
         """(lock held) the master's base in the world frame."""

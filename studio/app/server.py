@@ -185,6 +185,8 @@ class StudioServer:
         if s.held:
             rec += f" · bench held while the 3D view shows the {self.view.value} (pick live)"
         task = "**task done ✓**" if s.task_done else "task: not yet"
+        if s.touching:
+            task += f" · **touching** {s.touching}"
         guard = (
             f" · filter on: {s.filter_interventions} readings changed" if s.safety_filter else ""
         )

@@ -63,6 +63,7 @@ class Status:
     # the slave's nearest obstacle by the filter's model (its collision meshes, exact) [m]
     nearest_obstacle_m: float = float("inf")
     nearest_pair: str = ""  # "robot part / obstacle"
+    touching: str = ""  # "slave geom / what it touches", MuJoCo's contacts now
     generation: int = 0
     held: bool = False  # the bench holds its clock while the 3D view shows something else
 

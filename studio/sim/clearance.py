@@ -186,6 +186,25 @@ class Clearance:
         mujoco.mj_collision(self.model, d)
         return self.during_step(d)
 
+    def touches(self, data: mujoco.MjData) -> list[Touch]:
+        """Every contact in `data` between the slave and something not the slave (what the
+        operator's view highlights)."""
+        n = data.ncon
+        if n == 0:
+            return []
+        g = data.contact.geom[:n]
+        s = self._is_slave
+        mine = s[g[:, 0]] ^ s[g[:, 1]]
+        out = []
+        for i in np.flatnonzero(mine):
+            a, b = (int(x) for x in g[i])
+            slave, other = (a, b) if s[a] else (b, a)
+            obstacle = bool(self._is_obstacle[other])
+            label = self.obstacle_of[other] if obstacle else self.geom_name(other)
+            pos = tuple(float(x) for x in data.contact.pos[i])
+            out.append(Touch(self.geom_name(slave), label, pos, obstacle))  # type: ignore[arg-type]
+        return out
+
     def pair_depths(self, data: mujoco.MjData) -> dict[tuple[str, str], float]:
         """Depth [m] of every penetrating (slave geom, obstacle) pair in `data`'s contacts."""
         out: dict[tuple[str, str], float] = {}
@@ -197,6 +216,18 @@ class Clearance:
                 key = (self.geom_name(slave), self.obstacle_of[obstacle])
                 out[key] = max(out.get(key, -np.inf), float(-data.contact.dist[i]))
         return out
+
+
+@dataclass(frozen=True)
+class Touch:
+    """One contact of the slave with anything else: its geom, the other geom's label (the
+    obstacle's name when it stands for one), the point [m, world], and whether it is an
+    obstacle the safety filter keeps the arm out of (a grasped bottle is not)."""
+
+    slave_geom: str
+    other: str
+    point: tuple[float, float, float]
+    obstacle: bool
 
 
 def _geom_label(m: mujoco.MjModel, g: int) -> str:

@@ -345,6 +345,35 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     screenshot(page, "replay")
 
 
+def test_what_the_slave_touches_is_highlighted_and_named(page: object) -> None:
+    """Jog the master down until the slave's fingers meet the box or the table: the status bar
+    names the contact (MuJoCo's), and the 3D view gets a point where it is."""
+    tab(page, "Teleop")
+    pick(page, "3D view", "live")  # a replay left in view holds the bench
+    step = text_input(page, "Jog step [mm]")
+    step.fill("50")  # type: ignore[attr-defined]
+    step.press("Enter")  # type: ignore[attr-defined]
+    time.sleep(0.5)
+    page.get_by_text("sim t").first.click()  # out of the field: the keys reach the page
+    cloud = "() => !!window.__viserMutable.nodePoseData['/world/touches']"
+    try:
+        for _ in range(8):  # 0.4 m down: the tool starts 0.28 m above the table
+            page.keyboard.press("O")  # type: ignore[attr-defined]
+            time.sleep(0.3)
+        wait_sim(page, 3.0)
+        wait_text(page, "touching")
+        deadline = time.monotonic() + 30
+        while not page.evaluate(cloud):  # type: ignore[attr-defined]
+            assert time.monotonic() < deadline, "no contact points in the 3D view"
+            time.sleep(0.25)
+    finally:
+        for _ in range(8):
+            page.keyboard.press("U")  # type: ignore[attr-defined]
+            time.sleep(0.2)
+        step.fill("10")  # type: ignore[attr-defined]
+        step.press("Enter")  # type: ignore[attr-defined]
+
+
 def test_no_number_typed_as_a_seed_stops_the_studio_for_anyone(
     page: object, browser: object, studio: Studio
 ) -> None:

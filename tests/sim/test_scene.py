@@ -105,3 +105,31 @@ def test_snapshot_copies_state_without_sharing_memory(hot_cold):
     hot_cold.step(10)
     assert snap.time != hot_cold.data.time
     assert isinstance(snap, mujoco.MjData)
+
+
+def test_touches_name_what_the_slave_touches_and_whether_the_filter_guards_it() -> None:
+    """The live view's contact highlights: a bottle pushed into each finger is a touch; the
+    prompted (hot) one is an object, the other one an obstacle the filter keeps the arm from."""
+    import mujoco
+
+    from studio.sim.clearance import Clearance
+
+    world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
+    m, d = world.model, world.data
+    clearance = Clearance(world)
+    mujoco.mj_forward(m, d)
+    assert clearance.touches(d) == []  # the home pose touches nothing
+    for bottle, finger in (
+        ("hot_bottle", "panda_leftfinger"),
+        ("cold_bottle", "panda_rightfinger"),
+    ):
+        adr = int(m.jnt_qposadr[m.body_jntadr[m.body(bottle).id]])
+        d.qpos[adr : adr + 3] = d.xpos[m.body(f"slave/{finger}").id] + (0.0, 0.0, -0.05)
+    mujoco.mj_forward(m, d)
+    touches = clearance.touches(d)
+    pairs = {(t.slave_geom.split("/")[-1].split("#")[0], t.other, t.obstacle) for t in touches}
+    assert ("panda_leftfinger", "hot_bottle_body", False) in pairs, pairs
+    assert ("panda_rightfinger", "cold_bottle", True) in pairs, pairs
+    hand = d.xpos[m.body("slave/panda_hand").id]
+    for t in touches:  # each point is where the two geoms meet: at the fingers
+        assert np.linalg.norm(np.array(t.point) - hand) < 0.15, t
