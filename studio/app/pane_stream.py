@@ -16,7 +16,10 @@ a different site, hence a process of its own). On another host name the panes lo
 same name on this server's port: they still bypass viser's queue, and a browser with a GPU does
 not read WebGL frames back.
 
-Protocol (GET only; nothing is read from the browser but the path):
+Protocol (GET only; nothing is read from the browser but the path and, for a gamepad, its
+query):
+- `/gamepad/<client>`: a page's gamepad frame, which sends its pad's state to
+  `/gamepad/<client>/input?a=<axes>&b=<buttons>` (`studio.app.gamepad`);
 - `/pane/<key>`: the pane's document, one `<img>` and a script that reads the stream;
 - `/pane/<key>.stream`: one long response, a record per new picture: a 4-byte big-endian
   length, then that many bytes of JPEG; a zero length every `POLL_S` without a new picture (a
@@ -43,12 +46,12 @@ import re
 import socket
 import struct
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
-from urllib.parse import urlsplit
+from urllib.parse import parse_qs, urlsplit
 
 import cv2
 import numpy as np
@@ -60,6 +63,7 @@ POLL_S = 2.0  # heartbeat period of a stream without new pictures
 JPEG_QUALITY = 80
 HEARTBEAT = struct.pack(">I", 0)
 _PATH = re.compile(r"^/pane/([A-Za-z_]+)(\.stream)?$")
+_GAMEPAD = re.compile(r"^/gamepad/([0-9]{1,9})(/input)?$")
 
 PANE_DOC = """<!doctype html><html><head><meta charset="utf-8"><title>{title}</title><style>
 html,body{{margin:0;height:100%;background:#111;overflow:hidden}}
@@ -120,7 +124,7 @@ FORWARD = (
     "<script>const h = parent.location.hostname;"
     "const alt = (h === 'localhost') ? '127.0.0.1' : "
     "((h === '127.0.0.1' || h === '[::1]') ? 'localhost' : h);"
-    "location.replace(parent.location.protocol + '//' + alt + ':{port}/pane/{key}');</script>"
+    "location.replace(parent.location.protocol + '//' + alt + ':{port}{path}');</script>"
 )
 
 
@@ -135,6 +139,8 @@ class PaneStream:
         self._streams = dict.fromkeys(keys, 0)  # open streams per pane
         self._unsent: dict[str, np.ndarray] = {}  # newest picture of a pane nobody watched
         self.bytes_served = 0  # JPEG bytes sent, for `bench studio`
+        # (client id, axes, buttons) of a page's gamepad (`studio.app.gamepad`); None: ignored
+        self.on_gamepad: Callable[[int, list[float], list[float]], None] | None = None
         self._closed = False
         server = _Server6 if ":" in host else ThreadingHTTPServer  # "::1" is IPv6
         handler = _handler(self)
@@ -209,11 +215,15 @@ class PaneStream:
 
     def frame_html(self, key: str, title: str, aspect: float = 1.0) -> str:
         """The `<iframe>` of one pane (width / height = `aspect`)."""
-        srcdoc = html.escape(FORWARD.format(port=self.port, key=key), quote=True)
+        srcdoc = self.forward(f"/pane/{key}")
         return (
             f'<iframe class="sn-pane" title="{html.escape(title)}" srcdoc="{srcdoc}" '
             f'style="width:100%;aspect-ratio:{aspect:.4f};border:0;display:block"></iframe>'
         )
+
+    def forward(self, path: str) -> str:
+        """An iframe `srcdoc` (escaped) that loads `path` from this server, cross-site."""
+        return html.escape(FORWARD.format(port=self.port, path=path), quote=True)
 
     def pane_html(self, key: str, label: str, aspect: float = 1.0) -> str:
         """A labelled pane, the content of a viser HTML element."""
@@ -257,6 +267,15 @@ def _handler(stream: PaneStream) -> type[BaseHTTPRequestHandler]:
 
         def _get(self) -> None:
             url = urlsplit(self.path)
+            pad = _GAMEPAD.match(url.path)
+            if pad is not None and pad.group(2) is None:
+                from studio.app.gamepad import document
+
+                self._send(HTTPStatus.OK, document().encode(), "text/html; charset=utf-8")
+                return
+            if pad is not None:
+                self._gamepad(int(pad.group(1)), url.query)
+                return
             m = _PATH.match(url.path)
             if m is None or m.group(1) not in stream.keys:
                 self._send(HTTPStatus.NOT_FOUND, b"unknown pane\n", "text/plain")
@@ -281,6 +300,19 @@ def _handler(stream: PaneStream) -> type[BaseHTTPRequestHandler]:
                         continue
                     seq, jpeg = got
                     self.wfile.write(struct.pack(">I", len(jpeg)) + jpeg)
+
+        def _gamepad(self, client_id: int, query: str) -> None:
+            from studio.app.gamepad import parse
+
+            got = parse(parse_qs(query))
+            if got is None:
+                self._send(
+                    HTTPStatus.BAD_REQUEST, b"axes in [-1, 1], buttons in [0, 1]\n", "text/plain"
+                )
+                return
+            if stream.on_gamepad is not None:
+                stream.on_gamepad(client_id, *got)
+            self._send(HTTPStatus.OK, b"", "text/plain")
 
         def _send(self, status: HTTPStatus, body: bytes, ctype: str) -> None:
             self.send_response(status)

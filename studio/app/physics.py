@@ -18,6 +18,7 @@ import threading
 import time
 from collections.abc import Mapping
 
+import cv2
 import numpy as np
 
 from policy.safety.filter import SafetyFilter
@@ -78,10 +79,14 @@ class PhysicsThread(threading.Thread):
                 self.state.master_target_version += 1
             if req.T_base_target is not None:
                 s.set_target(req.T_base_target, None)
-            if req.jog_world_m is not None:
+            if req.jog_world_m is not None or req.jog_rot_world_rad is not None:
                 T_world_base = self.T_world_master_base()
                 T_world = T_world_base @ s.master.T_base_target
-                T_world[:3, 3] += req.jog_world_m
+                if req.jog_world_m is not None:
+                    T_world[:3, 3] += req.jog_world_m
+                if req.jog_rot_world_rad is not None:  # about the target's own point
+                    R, _ = cv2.Rodrigues(req.jog_rot_world_rad.reshape(3, 1))
+                    T_world[:3, :3] = R @ T_world[:3, :3]
                 s.set_target(np.linalg.solve(T_world_base, T_world), None)
                 self.state.master_target_version += 1  # the gizmo follows the keys
         except TeleopError as exc:

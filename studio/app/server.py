@@ -19,7 +19,7 @@ from typing import Any
 import viser
 
 from recorder import Recorder, RecorderConfig
-from studio.app import dataset_tab, replay_tab
+from studio.app import dataset_tab, gamepad, replay_tab
 from studio.app.camera_presets import CameraPresets
 from studio.app.control import Control, Shared, notify, set_value
 from studio.app.dataset_tab import DatasetTab
@@ -138,6 +138,7 @@ class StudioServer:
                 "Take control", icon=viser.Icon.STEERING_WHEEL, order=-0.9, visible=False
             )
             take.on_click(lambda _: self.control.take(cid))
+            client.gui.add_html(gamepad.frame_html(cid, self.panes), order=-0.8)
             self._yours[cid] = (you, take)
             self.control.connected(cid)
             self._show_control(self.control.holder)
@@ -150,6 +151,9 @@ class StudioServer:
                 self.state.request_record("stop")
 
         self.control.on_change(self._show_control)
+        self.panes.on_gamepad = gamepad.GamepadInput(
+            self.state, self.control, operator=self.teleop.operator_name
+        )
 
         # the 3D view is everyone's: only the holder switches it (a watcher's pick is put back)
         self._view = Shared(self.view, self.control, lambda e: self._apply_view(self.view.value))

@@ -35,6 +35,7 @@ class Requests:
     T_base_target: np.ndarray | None = None  # master TCP target, master base frame (4, 4) [m]
     joints_rad: np.ndarray | None = None  # (7,) master joints set directly
     jog_world_m: np.ndarray | None = None  # (3,) keyboard jog of the master target, world [m]
+    jog_rot_world_rad: np.ndarray | None = None  # (3,) its rotation, axis-angle, world axes
     gripper_closed: bool | None = None
     safety_filter: bool | None = None  # the CBF-QP filter between master and slave on / off
     record: str | None = None  # "start", "stop" or "discard"
@@ -91,12 +92,18 @@ class StudioState:
         with self.lock:
             self.requests.T_base_target = np.array(T_base_target, dtype=float)
 
-    def request_jog(self, delta_world_m: np.ndarray) -> None:
-        """Move the master's target by `delta_world_m` (world axes); key repeats add up."""
+    def request_jog(
+        self, delta_world_m: np.ndarray, rot_world_rad: np.ndarray | None = None
+    ) -> None:
+        """Move the master's target by `delta_world_m` and turn it about its own point by
+        `rot_world_rad` (axis-angle; both in world axes); repeats add up."""
         with self.lock:
-            prev = self.requests.jog_world_m
+            r = self.requests
             d = np.array(delta_world_m, dtype=float)
-            self.requests.jog_world_m = d if prev is None else prev + d
+            r.jog_world_m = d if r.jog_world_m is None else r.jog_world_m + d
+            if rot_world_rad is not None:
+                w = np.array(rot_world_rad, dtype=float)
+                r.jog_rot_world_rad = w if r.jog_rot_world_rad is None else r.jog_rot_world_rad + w
 
     def request_joints(self, q_rad: np.ndarray) -> None:
         with self.lock:

@@ -238,6 +238,13 @@ class TeleopTab:
             for s, q in zip(self.joints, self._master_q, strict=True):
                 set_value(s, round(float(q), 2))  # server-side: fires no request
 
+    def operator_name(self) -> str:
+        """The Operator field as a catalogue name ("browser" if it is not one)."""
+        try:
+            return clean_text(self.operator.value, what="operator name")[:64] or "browser"
+        except StudioError:
+            return "browser"
+
     def _notify_client(self, title: str, body: str, client_id: Any) -> None:
         self.state.notify(title, body, client_id=client_id)
 

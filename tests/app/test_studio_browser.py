@@ -219,6 +219,94 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     np.testing.assert_allclose(moved, [0.0, 0.02, 0.02], atol=0.005)
 
 
+# A synthetic pad behind the browser's Gamepad API, in every frame of the page: the gamepad
+# frame sees a standard-mapping gamepad whose axes and buttons the test sets in that frame.
+FAKE_PAD = """
+window.__pad = {axes: [0, 0, 0, 0], buttons: new Array(17).fill(0)};
+navigator.getGamepads = () => { const p = window.__pad; return [{
+  id: "Synthetic pad (STANDARD GAMEPAD)", index: 0, connected: true, mapping: "standard",
+  timestamp: performance.now(), axes: p.axes.slice(),
+  buttons: p.buttons.map(v => ({value: v, pressed: v > 0.5, touched: v > 0}))}]; };
+"""
+
+
+def _gamepad_frame(pg: object) -> object:
+    """The page's gamepad frame (forwarded from srcdoc: Playwright keeps its url as
+    about:srcdoc, so each frame is asked where it is)."""
+    for f in pg.frames:  # type: ignore[attr-defined]
+        try:
+            if f.evaluate("() => location.pathname").startswith("/gamepad/"):
+                return f
+        except Exception:  # a frame detached or navigating meanwhile
+            continue
+    raise AssertionError("the page has no gamepad frame")
+
+
+def _flange(states: list) -> np.ndarray:  # type: ignore[type-arg]
+    """The flange's position [m] at the first and last state, by pinocchio's kinematics."""
+    import pinocchio as pin
+
+    from policy.safety.panda import panda_urdf_path
+
+    model = pin.buildModelFromUrdf(str(panda_urdf_path()))
+    flange, fk = model.getFrameId("panda_link8"), model.createData()
+    out = []
+    for st in (states[0], states[-1]):
+        full = np.zeros(model.nq)
+        full[:7] = st.position
+        pin.framesForwardKinematics(model, fk, full)
+        out.append(fk.oMf[flange].translation.copy())
+    return out[1] - out[0]
+
+
+def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
+    page: object, browser: object, studio: Studio, data: Path
+) -> None:
+    """Synthetic Gamepad API input in a second page that takes control: the right trigger
+    lifts, the left stick pushed right moves right (-y), A closes the gripper; checked on the
+    recorded joints (pinocchio's kinematics) and the master's recorded gripper command."""
+    pad = browser.new_page()  # type: ignore[attr-defined]
+    try:
+        pad.set_default_timeout(T_UI)
+        pad.add_init_script(FAKE_PAD)
+        pad.goto(studio.url)
+        pad.get_by_text("sim t").first.wait_for()
+        pad.get_by_role("button", name="Take control").click()
+        wait_text(pad, "you hold control")
+        shown = pad.frame_locator('iframe[title="gamepad"]')
+        shown.get_by_text("Gamepad: Synthetic pad").wait_for()  # the page sees the pad
+        frame = _gamepad_frame(pad)
+        tab(pad, "Teleop")
+        pick(pad, "3D view", "live")
+        pad.get_by_role("button", name="Record (R)").click()
+        wait_text(pad, "REC")
+        time.sleep(0.5)
+        for axis, value in (("buttons[7]", 1.0), ("axes[0]", 1.0)):  # RT up, then stick right
+            frame.evaluate(f"window.__pad.{axis} = {value}")
+            time.sleep(0.8)
+            frame.evaluate(f"window.__pad.{axis} = 0")
+            time.sleep(0.3)
+        frame.evaluate("window.__pad.buttons[0] = 1")  # A
+        time.sleep(0.4)
+        frame.evaluate("window.__pad.buttons[0] = 0")
+        wait_sim(pad, 2.5)  # the slave settles on the target
+        pad.get_by_role("button", name="Stop and save").click()
+        wait_text(pad, "Episode saved")
+    finally:
+        pad.close()
+    wait_text(page, "you hold control")  # back to the first page when the pad's page left
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
+    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+        slave = list(ep.iter_topic("/slave/joint_states"))
+        master = list(ep.iter_topic("/master/joint_states"))
+    dx, dy, dz = _flange(slave)
+    # 0.15 m/s for 0.8 s of wall time each (the page sends 20 readings a second)
+    assert 0.05 < dz < 0.2 and -0.2 < dy < -0.05 and abs(dx) < 0.03, (dx, dy, dz)
+    assert master[0].gripper == 0.0 and master[-1].gripper == 1.0
+
+
 def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     page: object, data: Path
 ) -> None:
