@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -94,10 +95,7 @@ def _until(check, what: str, timeout_s: float = 60) -> None:  # type: ignore[no-
 
 
 def test_review_keys_label_and_move_through_the_episodes(browser: object, studio: Studio) -> None:
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     page.get_by_role("tab", name="Dataset").click()
     page.get_by_label("Episode").first.click()
     page.get_by_role("option", name="episode_000000", exact=True).click()
@@ -148,6 +146,14 @@ def _held(series: list[tuple[int, object]], t_ns: float) -> np.ndarray:
     return np.asarray(series[i][1], dtype=float)
 
 
+def _page(browser: object, studio: Studio) -> Any:
+    page = browser.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(90_000)
+    page.goto(studio.url)
+    page.get_by_text("sim t").first.wait_for()
+    return page
+
+
 def _review(page: object, episode: str) -> None:
     page.get_by_role("tab", name="Dataset").click()  # type: ignore[attr-defined]
     page.get_by_label("Episode").first.click()  # type: ignore[attr-defined]
@@ -159,10 +165,7 @@ def test_the_timeline_plots_the_files_joints_and_actions(browser: object, studio
     path = studio.data / "episodes" / "episode_000001.mcap"
     start, series = _file_series(path)
     duration_s = (max(t for t, _ in series["/slave/joint_states"]) - start) / 1e9
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     _review(page, "episode_000001")
 
     def joints_chart() -> list[list[float | None]] | None:
@@ -203,10 +206,7 @@ def _scrubber_rate(page: object, seconds: float) -> float:
 def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
     browser: object, studio: Studio, tipped: dict[str, object]
 ) -> None:
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     _review(page, str(tipped["id"]))
     page.get_by_role("checkbox", name="Play").check()  # type: ignore[attr-defined]
     _until(
@@ -226,10 +226,7 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
 def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
     browser: object, studio: Studio, tipped: dict[str, object]
 ) -> None:
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     _review(page, str(tipped["id"]))
     world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
     node = f"/review/body{world.model.body('cold_bottle').id}"
@@ -260,10 +257,7 @@ def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
 def test_the_filter_narrows_the_list_and_bulk_labelling_labels_only_what_it_shows(
     browser: object, studio: Studio
 ) -> None:
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     page.get_by_role("tab", name="Dataset").click()
     _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the list did not show")
     box = text_input(page, "Filter")
@@ -295,10 +289,7 @@ def test_a_second_episode_is_compared_on_one_time_axis(browser: object, studio: 
     root = studio.data / "episodes"
     start_a, a = _file_series(root / "episode_000001.mcap")
     start_b, b = _file_series(root / "episode_000000.mcap")
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
+    page = _page(browser, studio)
     _review(page, "episode_000001")
     page.get_by_label("Compare with").first.click()
     page.get_by_role("option", name="episodes/episode_000000", exact=True).click()

@@ -66,6 +66,14 @@ def pick(page: object, label: str, option: str, nth: int = 0) -> None:
     page.get_by_role("option", name=option, exact=True).click()  # type: ignore[attr-defined]
 
 
+def _latest_recorded(data: Path) -> Path:
+    """The newest episode recorded through the page (operator "operator")."""
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
+    return data / "episodes" / row.path
+
+
 def wait_text(page: object, text: str, timeout_s: float = 90) -> None:
     page.get_by_text(text).first.wait_for(timeout=timeout_s * 1000)  # type: ignore[attr-defined]
 
@@ -201,10 +209,7 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     time.sleep(2.5)  # the slave settles on the master's new target
     page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
     wait_text(page, "Episode saved")
-    with Dataset.open(data / "episodes") as ds:
-        rows, _ = ds.episodes()
-    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
-    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+    with EpisodeReader.open(_latest_recorded(data)) as ep:
         states = list(ep.iter_topic("/slave/joint_states"))
     model = pin.buildModelFromUrdf(str(panda_urdf_path()))
     flange, fk = model.getFrameId("panda_link8"), model.createData()
@@ -295,10 +300,7 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
     finally:
         pad.close()
     wait_text(page, "you hold control")  # back to the first page when the pad's page left
-    with Dataset.open(data / "episodes") as ds:
-        rows, _ = ds.episodes()
-    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
-    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+    with EpisodeReader.open(_latest_recorded(data)) as ep:
         slave = list(ep.iter_topic("/slave/joint_states"))
         master = list(ep.iter_topic("/master/joint_states"))
     dx, dy, dz = _flange(slave)
@@ -336,10 +338,7 @@ def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
     page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
     wait_text(page, "Episode saved")
     page.get_by_label("Safety filter (CBF)").uncheck()  # type: ignore[attr-defined]
-    with Dataset.open(data / "episodes") as ds:
-        rows, _ = ds.episodes()
-    row = max((r for r in rows if r.operator == "operator"), key=lambda r: r.episode_id)
-    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+    with EpisodeReader.open(_latest_recorded(data)) as ep:
         master = list(ep.iter_topic("/master/joint_states"))
         slave = list(ep.iter_topic("/slave/joint_states"))
         records = list(ep.iter_topic("/safety/filter"))
