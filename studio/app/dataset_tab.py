@@ -303,6 +303,13 @@ class DatasetTab:
         self._review = EpisodeView(self.server, path, visible=self._visible)
         self.time.max = max(round(self._review.duration_s, 2), 0.05)
         set_value(self.time, 0.0)
+        if not self._review.objects_recorded:
+            self.state.notify(
+                "Objects at their start poses",
+                f"{path.name} has no object poses (recorded before they were): the 3D review "
+                "shows the objects where the scenario placed them",
+                color="yellow",
+            )
         self._show(0.0)  # the pictures first, then the plots (a long episode takes seconds)
         self._timeline = episode_timeline(self._review.reader)
         self.timeline.show(self._timeline, trim)

@@ -55,6 +55,8 @@ class EpisodeView:
         self._free = {
             frame: int(m.jnt_qposadr[m.body_jntadr[b]]) for frame, b in self.world.moving_objects
         }
+        # files from before the object frames existed: the review says it shows start poses
+        self.objects_recorded = not self._free or self._has_object_frames()
         shown = [g for g in SHOWN_GROUPS if g != groups.MASTER_VISUAL]
         self.view = SceneView(server, m, root=ROOT, groups_shown=shown, visible=visible)
         self.duration_s = self.reader.duration_s
@@ -87,6 +89,12 @@ class EpisodeView:
                 if isinstance(s, ImageSample):
                     images[view] = s.image
         return images
+
+    def _has_object_frames(self) -> bool:
+        if topics.TF not in self.reader.topics:
+            return False
+        mid = self.reader.seek(topics.TF, (self.reader.start_ns + self.reader.end_ns) // 2)
+        return isinstance(mid, TransformsSample) and any(f in self._free for f in mid.transforms)
 
     def close(self) -> None:
         self.view.remove()

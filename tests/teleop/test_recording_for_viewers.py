@@ -148,6 +148,29 @@ def test_the_review_shows_an_object_where_the_recording_had_it(tmp_path: Path) -
             np.testing.assert_allclose(review.world.data.xpos[body], start, atol=2e-3)
             review.at(review.duration_s)
             np.testing.assert_allclose(review.world.data.xpos[body], moved, atol=2e-3)
+            assert review.objects_recorded
+        finally:
+            review.close()
+    finally:
+        server.stop()
+
+
+def test_the_review_says_when_a_recording_has_no_object_poses(tmp_path: Path) -> None:
+    """An episode without /tf object frames (here: recorded without views, as before the
+    frames existed) is reviewed with the objects at their start poses, and says so."""
+    import viser
+
+    from studio.app.episode_view import EpisodeView
+    from studio.teleop.episode import run_scripted_episode
+
+    with Recorder.create(tmp_path) as rec:
+        cfg = WorldConfig("hot_cold", seed=2, prompt="Pick the hot water bottle")
+        outcome = run_scripted_episode(cfg, recorder=rec, sensors=False)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        review = EpisodeView(server, tmp_path / f"{outcome.episode_id}.mcap", visible=False)
+        try:
+            assert not review.objects_recorded
         finally:
             review.close()
     finally:
