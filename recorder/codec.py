@@ -31,6 +31,7 @@ from recorder.messages import (
     Sample,
     TransformsSample,
 )
+from recorder.proto import Action, SafetyFilter
 from recorder.scene import decode_scene
 
 RAW_ENCODING = "32FC1"  # RecorderConfig(raw_format="float32"): lossless
@@ -171,7 +172,7 @@ def encode_transforms(t_ns: int, transforms: Mapping[str, tuple[str, np.ndarray]
 
 def encode_action(action: np.ndarray) -> bytes:
     a = [float(v) for v in action]
-    return json.dumps({"translation": a[0:3], "rotation": a[3:6], "gripper": a[6]}).encode()
+    return bytes(Action(translation=a[0:3], rotation=a[3:6], gripper=a[6]).SerializeToString())
 
 
 def encode_safety(
@@ -182,19 +183,18 @@ def encode_safety(
     active_constraints: Sequence[str],
     physics: tuple[int, float, Sequence[str]] | None = None,
 ) -> bytes:
-    record: dict[str, object] = {
-        "dq_nominal": [float(v) for v in dq_nominal],
-        "dq_safe": [float(v) for v in dq_safe],
-        "intervened": bool(intervened),
-        "intervention": float(intervention),
-        "active_constraints": [str(c) for c in active_constraints],
-    }
+    msg = SafetyFilter(
+        dq_nominal=[float(v) for v in dq_nominal],
+        dq_safe=[float(v) for v in dq_safe],
+        intervened=bool(intervened),
+        intervention=float(intervention),
+        active_constraints=[str(c) for c in active_constraints],
+    )
     if physics is not None:
         steps, depth, touched = physics
-        record["violation_steps"] = int(steps)
-        record["penetration_m"] = float(depth)
-        record["touched"] = [str(t) for t in touched]
-    return json.dumps(record).encode()
+        msg.violation_steps, msg.penetration_m = int(steps), float(depth)
+        msg.touched.extend(str(t) for t in touched)
+    return bytes(msg.SerializeToString())
 
 
 # ---- decoding -------------------------------------------------------------------------------
@@ -264,12 +264,34 @@ def _transforms(t_ns: int, data: bytes) -> TransformsSample:
     return TransformsSample(t_ns=t_ns, transforms=out)
 
 
+def _legacy_json(data: bytes) -> bool:
+    """A JSON message of a file from before the protobuf `safenight.*` messages: protobuf
+    never starts with "{" (field 15, wire type 3, which these messages do not have)."""
+    return data[:1] == b"{"
+
+
 def _action(t_ns: int, data: bytes) -> ActionSample:
-    d = json.loads(data)
-    return ActionSample(t_ns, np.array([*d["translation"], *d["rotation"], d["gripper"]]))
+    if _legacy_json(data):
+        d = json.loads(data)
+        return ActionSample(t_ns, np.array([*d["translation"], *d["rotation"], d["gripper"]]))
+    m = Action.FromString(data)
+    return ActionSample(t_ns, np.array([*m.translation, *m.rotation, m.gripper]))
 
 
 def _safety(t_ns: int, data: bytes) -> SafetySample:
+    if not _legacy_json(data):
+        m = SafetyFilter.FromString(data)
+        return SafetySample(
+            t_ns=t_ns,
+            dq_nominal=np.array(m.dq_nominal),
+            dq_safe=np.array(m.dq_safe),
+            intervened=bool(m.intervened),
+            intervention=float(m.intervention),
+            active_constraints=tuple(m.active_constraints),
+            violation_steps=int(m.violation_steps),
+            penetration_m=float(m.penetration_m),
+            touched=tuple(m.touched),
+        )
     d = json.loads(data)
     return SafetySample(
         t_ns=t_ns,

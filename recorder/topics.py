@@ -69,11 +69,11 @@ TOPIC_SCHEMAS: Final[dict[str, tuple[str, str]]] = {
     CAMERA_DEPTH: (SCHEMA_COMPRESSED_IMAGE, PROTOBUF),
     THERMAL_TEMPERATURE: (SCHEMA_RAW_IMAGE, PROTOBUF),
     DEPTH_METERS: (SCHEMA_RAW_IMAGE, PROTOBUF),
-    ACTION: (SCHEMA_ACTION, JSON),
+    ACTION: (SCHEMA_ACTION, PROTOBUF),
     TF: (SCHEMA_TRANSFORMS, PROTOBUF),
     CALIBRATION_RGBD: (SCHEMA_CALIBRATION, PROTOBUF),
     CALIBRATION_THERMAL: (SCHEMA_CALIBRATION, PROTOBUF),
-    SAFETY_FILTER: (SCHEMA_SAFETY_FILTER, JSON),
+    SAFETY_FILTER: (SCHEMA_SAFETY_FILTER, PROTOBUF),
     ROBOT: (SCHEMA_SCENE_UPDATE, PROTOBUF),
 }
 KNOWN_SCHEMAS: Final[frozenset[str]] = frozenset(s for s, _ in TOPIC_SCHEMAS.values())
@@ -82,5 +82,5 @@ KNOWN_SCHEMAS: Final[frozenset[str]] = frozenset(s for s, _ in TOPIC_SCHEMAS.val
 META_EPISODE: Final = "episode"
 META_RECOVERY: Final = "recovery"
 META_STOPPED: Final = "stopped"
-MCAP_PROFILE: Final = ""  # no ROS profile: Foxglove schemas in protobuf / JSON
+MCAP_PROFILE: Final = ""  # no ROS profile: Foxglove schemas and our own, all protobuf
 FORMAT_VERSION: Final = "safenight-episode/1"

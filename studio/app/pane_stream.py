@@ -45,6 +45,7 @@ import logging
 import re
 import socket
 import struct
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -142,7 +143,7 @@ class PaneStream:
         # (client id, axes, buttons) of a page's gamepad (`studio.app.gamepad`); None: ignored
         self.on_gamepad: Callable[[int, list[float], list[float]], None] | None = None
         self._closed = False
-        server = _Server6 if ":" in host else ThreadingHTTPServer  # "::1" is IPv6
+        server = _Server6 if ":" in host else _Server  # "::1" is IPv6
         handler = _handler(self)
         try:
             self._http = server((host, port), handler)
@@ -248,7 +249,16 @@ def _jpeg(rgb: np.ndarray) -> bytes:
     return bytes(buf.tobytes())
 
 
-class _Server6(ThreadingHTTPServer):
+class _Server(ThreadingHTTPServer):
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A page that closed or reloaded resets its kept-alive connections: not an error."""
+        if isinstance(sys.exc_info()[1], (ConnectionResetError, BrokenPipeError)):
+            log.debug("pane stream: %s went away", client_address)
+            return
+        super().handle_error(request, client_address)
+
+
+class _Server6(_Server):
     address_family = socket.AF_INET6
 
 

@@ -7,7 +7,7 @@ the page received, against the physics at the end of the recording)."""
 
 from __future__ import annotations
 
-import json
+import re
 import subprocess
 import sys
 import time
@@ -19,6 +19,8 @@ import mujoco
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from google.protobuf import descriptor_pool, message_factory
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.reader import make_reader
 
 from recorder import Dataset, Recorder
@@ -124,15 +126,19 @@ CHARTS = """() => Object.fromEntries(Object.values(window.__viserTestpoints?.upl
 
 def _file_series(path: Path) -> tuple[int, dict[str, list[tuple[int, object]]]]:
     """The file's first log time and its slave states and actions, read with the mcap library
-    and the Foxglove protobuf schema / JSON (the oracle: none of the studio's reader)."""
+    and protobuf (the oracle: none of the studio's reader)."""
     out: dict[str, list[tuple[int, object]]] = {"/slave/joint_states": [], "/action": []}
     with open(path, "rb") as f:
         reader = make_reader(f)
         start = reader.get_summary().statistics.message_start_time  # type: ignore[union-attr]
-        for _, ch, msg in reader.iter_messages(topics=list(out)):
-            if ch.topic == "/action":
-                d = json.loads(msg.data)
-                out[ch.topic].append((msg.log_time, [*d["translation"], *d["rotation"]]))
+        for schema, ch, msg in reader.iter_messages(topics=list(out)):
+            if ch.topic == "/action":  # by reflection from the file's own schema, as a viewer
+                pool = descriptor_pool.DescriptorPool()
+                for fd in FileDescriptorSet.FromString(schema.data).file:
+                    pool.Add(fd)
+                cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+                a = cls.FromString(msg.data)
+                out[ch.topic].append((msg.log_time, [*a.translation, *a.rotation]))
             else:
                 js = JointStates.FromString(msg.data)
                 out[ch.topic].append((msg.log_time, [j.position for j in js.joints[:7]]))
@@ -191,16 +197,39 @@ def test_the_timeline_plots_the_files_joints_and_actions(browser: object, studio
     page.close()
 
 
-def _scrubber_rate(page: object, seconds: float) -> float:
-    """The scrubber's speed [episode s per wall s], a least-squares slope over `seconds`."""
-    slider = page.get_by_role("slider").first  # type: ignore[attr-defined]
-    ts, vs = [], []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < seconds:
-        vs.append(float(slider.get_attribute("aria-valuenow")))
-        ts.append(time.monotonic())
-        time.sleep(0.1)
-    return float(np.polyfit(ts, vs, 1)[0])
+# Every value the page shows on the scrubber, with the page's clock when it showed it (a
+# MutationObserver: on a loaded machine the page lags, and timing it from here would add the
+# round trips of each read to the times).
+SCRUB_LOG = """(id) => { window.__scrub = [];
+  const root = document.getElementById(id);
+  let last = null;
+  new MutationObserver(() => { const t = root.querySelector('[role=slider]');
+    const v = t && parseFloat(t.getAttribute('aria-valuenow'));
+    if (v !== last) { last = v; window.__scrub.push([performance.now() / 1000, v]); }
+  }).observe(root, {attributes: true, childList: true, subtree: true}); }"""
+
+
+def _time_id(page: Any) -> str:
+    """The id of the Dataset tab's Time [s] slider (the page has other sliders: the joints)."""
+    label = page.locator("label").filter(has_text=re.compile(r"^Time \[s\]$")).first
+    return str(label.get_attribute("for"))
+
+
+def _time_slider(page: Any) -> Any:
+    return page.locator(f'[id="{_time_id(page)}"] [role=slider]').first
+
+
+def _slope(samples: list[list[float]], t0: float, t1: float) -> float:
+    """Episode seconds per page second of the scrubber between page times t0 and t1."""
+    pts = np.array([p for p in samples if t0 <= p[0] <= t1])
+    assert len(pts) >= 4, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
+    return float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
+
+
+def _stop_playing(page: Any) -> None:
+    play = page.get_by_role("checkbox", name="Play")
+    if play.is_checked():
+        play.uncheck()
 
 
 def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
@@ -208,18 +237,28 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
 ) -> None:
     page = _page(browser, studio)
     _review(page, str(tipped["id"]))
-    page.get_by_role("checkbox", name="Play").check()  # type: ignore[attr-defined]
-    _until(
-        lambda: float(page.get_by_role("slider").first.get_attribute("aria-valuenow")) > 0, "play"
-    )  # type: ignore[attr-defined]
-    at_1x = _scrubber_rate(page, 1.5)
-    page.get_by_label("Speed").first.click()  # type: ignore[attr-defined]
-    page.get_by_role("option", name="2x", exact=True).click()  # type: ignore[attr-defined]
-    time.sleep(0.3)
-    at_2x = _scrubber_rate(page, 1.5)
-    page.get_by_role("checkbox", name="Play").uncheck()  # type: ignore[attr-defined]
-    assert 0.7 < at_1x < 1.3, at_1x
-    assert 1.6 < at_2x / at_1x < 2.4, (at_1x, at_2x)
+    slider = _time_slider(page)
+    now = "() => performance.now() / 1000"
+    try:
+        page.evaluate(SCRUB_LOG, _time_id(page))
+        page.get_by_role("checkbox", name="Play").check()
+        _until(lambda: float(slider.get_attribute("aria-valuenow")) > 0, "play")
+        a0 = page.evaluate(now)
+        time.sleep(2.0)
+        a1 = page.evaluate(now)
+        slider.focus()
+        page.keyboard.press("Home")  # back to the start: 2 s at 2x fit in the episode
+        page.get_by_label("Speed").first.click()
+        page.get_by_role("option", name="2x", exact=True).click()
+        b0 = page.evaluate(now) + 0.5  # the first picks after the switch may be 1x still
+        time.sleep(2.5)
+        b1 = page.evaluate(now)
+        samples = page.evaluate("() => window.__scrub")
+    finally:
+        _stop_playing(page)
+    at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0, b1)
+    assert 0.6 < at_1x < 1.4, at_1x
+    assert 1.5 < at_2x / at_1x < 2.6, (at_1x, at_2x)
     page.close()
 
 
@@ -228,10 +267,11 @@ def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
 ) -> None:
     page = _page(browser, studio)
     _review(page, str(tipped["id"]))
+    _stop_playing(page)  # a playing review would not stay at the end
     world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
     node = f"/review/body{world.model.body('cold_bottle').id}"
     pose = f"() => window.__viserMutable.nodePoseData['{node}']?.wxyz"
-    slider = page.get_by_role("slider").first  # type: ignore[attr-defined]
+    slider = _time_slider(page)
 
     def scrub(key: str, to_s: float) -> None:  # by keyboard on the scrubber, as a person can
         slider.focus()

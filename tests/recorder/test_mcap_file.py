@@ -49,10 +49,58 @@ def test_episode_has_every_contract_topic_with_foxglove_schemas(make_episode: Ma
         schema = summary.schemas[ch.schema_id]
         expected_name, expected_encoding = topics.TOPIC_SCHEMAS[topic]
         assert (schema.name, ch.message_encoding) == (expected_name, expected_encoding)
-        assert schema.encoding == ("protobuf" if expected_encoding == "protobuf" else "jsonschema")
+        assert schema.encoding == expected_encoding == "protobuf"
     assert summary.schemas[by_topic[topics.CAMERA_RGB].schema_id].name == "foxglove.CompressedImage"
     assert summary.schemas[by_topic[topics.DEPTH_METERS].schema_id].name == "foxglove.RawImage"
     assert summary.schemas[by_topic[topics.TF].schema_id].name == "foxglove.FrameTransforms"
+
+
+def test_action_and_filter_messages_decode_by_reflection_from_the_files_own_schema(
+    make_episode: MakeEpisode,
+) -> None:
+    """As a viewer decodes them (Rerun's and Foxglove's protobuf path): a message class built
+    from the schema record's FileDescriptorSet alone, in a fresh pool, reads every field."""
+    from google.protobuf import descriptor_pool, message_factory
+    from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+    ep = make_episode(1.0, safety=True)
+    seen: dict[str, object] = {}
+    with open(ep.path, "rb") as f:
+        for schema, ch, msg in make_reader(f).iter_messages(
+            topics=[topics.ACTION, topics.SAFETY_FILTER]
+        ):
+            if ch.topic in seen:
+                continue
+            pool = descriptor_pool.DescriptorPool()
+            for fd in FileDescriptorSet.FromString(schema.data).file:
+                pool.Add(fd)
+            cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            seen[ch.topic] = cls.FromString(msg.data)
+    action, step = seen[topics.ACTION], seen[topics.SAFETY_FILTER]
+    assert len(action.translation) == len(action.rotation) == 3  # type: ignore[attr-defined]
+    assert action.gripper in (0.0, 1.0)  # type: ignore[attr-defined]
+    assert len(step.dq_nominal) == len(step.dq_safe) == 7  # type: ignore[attr-defined]
+
+
+def test_actions_and_filter_steps_of_files_from_before_protobuf_still_read() -> None:
+    """Files written before the protobuf messages hold JSON on /action and /safety/filter."""
+    import json
+
+    from recorder import codec
+
+    a = codec.decode(
+        topics.SCHEMA_ACTION,
+        5,
+        json.dumps({"translation": [0.1, 0, 0], "rotation": [0, 0, 0.2], "gripper": 1}).encode(),
+    )
+    assert list(a.action) == [0.1, 0, 0, 0, 0, 0.2, 1]  # type: ignore[union-attr]
+    record = {"dq_nominal": [0] * 7, "dq_safe": [1] * 7, "intervened": True}
+    s = codec.decode(
+        topics.SCHEMA_SAFETY_FILTER,
+        5,
+        json.dumps({**record, "intervention": 0.5, "active_constraints": ["box"]}).encode(),
+    )
+    assert s.intervened and s.active_constraints == ("box",) and s.violation_steps == 0  # type: ignore[union-attr]
 
 
 def test_teleop_episode_has_no_safety_topic(make_episode: MakeEpisode) -> None:
