@@ -31,6 +31,19 @@ def setup(device: torch.device) -> tuple[int, int, torch.device]:
     return dist.get_rank(), world, device
 
 
+def teardown(world: int) -> None:
+    """End the process group once training is over: left to the interpreter's exit, gloo's
+    threads were sometimes torn down still running, and the rank died with "terminate called
+    without an active exception" after its work was done (a CI failure)."""
+    if world == 1:
+        return
+    import torch.distributed as dist
+
+    if dist.is_initialized():
+        dist.barrier()  # no rank leaves while another still talks to it
+        dist.destroy_process_group()
+
+
 def stop_agreed(stop: threading.Event, world: int, device: torch.device) -> bool:
     """Whether to stop before the next step. Under DDP every rank must take the same number of
     steps (a rank that leaves the loop alone leaves the others waiting in their gradient

@@ -332,5 +332,6 @@ def train(
     if world > 1:
         end["replica_spread"] = distributed.replica_spread(model)
     emit(end)
+    distributed.teardown(world)
     paths = checkpoint_paths(run_dir)
     return paths[-1] if paths else run_dir

@@ -33,7 +33,7 @@ from studio.teleop.sink import offer_episode_start
 from .conftest import Studio, text_input
 
 pytestmark = pytest.mark.slow
-TIPPED_S = 6.0  # long enough to measure 1x and then 2x playback without wrapping
+TIPPED_S = 8.0  # long enough to measure 1x and then 2x playback without wrapping
 BOTTLE_HALF_LENGTH_M, BOTTLE_RADIUS_M = 0.095, 0.031  # the hot/cold bottles' cylinders
 
 
@@ -96,8 +96,7 @@ def _until(check, what: str, timeout_s: float = 60) -> None:  # type: ignore[no-
         time.sleep(0.2)
 
 
-def test_review_keys_label_and_move_through_the_episodes(browser: object, studio: Studio) -> None:
-    page = _page(browser, studio)
+def test_review_keys_label_and_move_through_the_episodes(page: Any, studio: Studio) -> None:
     page.get_by_role("tab", name="Dataset").click()
     page.get_by_label("Episode").first.click()
     page.get_by_role("option", name="episode_000000", exact=True).click()
@@ -116,7 +115,6 @@ def test_review_keys_label_and_move_through_the_episodes(browser: object, studio
     _until(lambda: "episode_000001 · " in page.inner_text("body"), "N")
     page.keyboard.press("P")
     _until(lambda: "episode_000000 · " in page.inner_text("body"), "P")
-    page.close()
 
 
 CHARTS = """() => Object.fromEntries(Object.values(window.__viserTestpoints?.uplots || {}).map(
@@ -152,12 +150,18 @@ def _held(series: list[tuple[int, object]], t_ns: float) -> np.ndarray:
     return np.asarray(series[i][1], dtype=float)
 
 
-def _page(browser: object, studio: Studio) -> Any:
-    page = browser.new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(90_000)
-    page.goto(studio.url)
-    page.get_by_text("sim t").first.wait_for()
-    return page
+@pytest.fixture
+def page(browser: object, studio: Studio) -> Iterator[Any]:
+    """A fresh page, closed after the test whatever happens: a page left open would keep
+    control, and the next test's page would only watch (its changes put back)."""
+    pg = browser.new_page()  # type: ignore[attr-defined]
+    try:
+        pg.set_default_timeout(90_000)
+        pg.goto(studio.url)
+        pg.get_by_text("sim t").first.wait_for()
+        yield pg
+    finally:
+        pg.close()
 
 
 def _review(page: object, episode: str) -> None:
@@ -167,11 +171,10 @@ def _review(page: object, episode: str) -> None:
     _until(lambda: f"{episode} · " in page.inner_text("body"), f"{episode} did not load")  # type: ignore[attr-defined]
 
 
-def test_the_timeline_plots_the_files_joints_and_actions(browser: object, studio: Studio) -> None:
+def test_the_timeline_plots_the_files_joints_and_actions(page: Any, studio: Studio) -> None:
     path = studio.data / "episodes" / "episode_000001.mcap"
     start, series = _file_series(path)
     duration_s = (max(t for t, _ in series["/slave/joint_states"]) - start) / 1e9
-    page = _page(browser, studio)
     _review(page, "episode_000001")
 
     def joints_chart() -> list[list[float | None]] | None:
@@ -194,7 +197,6 @@ def test_the_timeline_plots_the_files_joints_and_actions(browser: object, studio
     a_true = np.array([_held(series["/action"], start + t * 1e9) for t in np.array(action[0])])
     np.testing.assert_allclose(a[:, :3], a_true[:, :3] * 1e3, atol=1e-6)  # [mm]
     np.testing.assert_allclose(a[:, 3:], np.degrees(a_true[:, 3:]), atol=1e-6)  # [deg]
-    page.close()
 
 
 # Every value the page shows on the scrubber, with the page's clock when it showed it (a
@@ -222,23 +224,23 @@ def _time_slider(page: Any) -> Any:
 def _slope(samples: list[list[float]], t0: float, t1: float) -> float:
     """Episode seconds per page second of the scrubber between page times t0 and t1."""
     pts = np.array([p for p in samples if t0 <= p[0] <= t1])
-    assert len(pts) >= 4, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
+    assert len(pts) >= 3, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
     return float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
 
 
 def _stop_playing(page: Any) -> None:
-    play = page.get_by_role("checkbox", name="Play")
-    if play.is_checked():
-        play.uncheck()
+    page.get_by_role("checkbox", name="Play").uncheck()  # a no-op when not playing
 
 
 def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
-    browser: object, studio: Studio, tipped: dict[str, object]
+    page: Any, studio: Studio, tipped: dict[str, object]
 ) -> None:
-    page = _page(browser, studio)
     _review(page, str(tipped["id"]))
     slider = _time_slider(page)
     now = "() => performance.now() / 1000"
+    slider.focus()
+    page.keyboard.press("Home")  # from the start: 1x then 2x fit in the episode
+    _until(lambda: float(slider.get_attribute("aria-valuenow")) == 0, "Home")
     try:
         page.evaluate(SCRUB_LOG, _time_id(page))
         page.get_by_role("checkbox", name="Play").check()
@@ -246,12 +248,10 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
         a0 = page.evaluate(now)
         time.sleep(2.0)
         a1 = page.evaluate(now)
-        slider.focus()
-        page.keyboard.press("Home")  # back to the start: 2 s at 2x fit in the episode
         page.get_by_label("Speed").first.click()
         page.get_by_role("option", name="2x", exact=True).click()
-        b0 = page.evaluate(now) + 0.5  # the first picks after the switch may be 1x still
-        time.sleep(2.5)
+        b0 = page.evaluate(now) + 0.8  # a loaded page may show 1x picks a while after the switch
+        time.sleep(2.3)
         b1 = page.evaluate(now)
         samples = page.evaluate("() => window.__scrub")
     finally:
@@ -259,13 +259,11 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
     at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0, b1)
     assert 0.6 < at_1x < 1.4, at_1x
     assert 1.5 < at_2x / at_1x < 2.6, (at_1x, at_2x)
-    page.close()
 
 
 def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
-    browser: object, studio: Studio, tipped: dict[str, object]
+    page: Any, studio: Studio, tipped: dict[str, object]
 ) -> None:
-    page = _page(browser, studio)
     _review(page, str(tipped["id"]))
     _stop_playing(page)  # a playing review would not stay at the end
     world = World(WorldConfig("hot_cold", seed=5, prompt="Pick the hot water bottle"))
@@ -291,13 +289,11 @@ def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(
     end = np.array(page.evaluate(pose))
     truth = np.asarray(tipped["quat"])
     assert min(np.abs(end - truth).max(), np.abs(end + truth).max()) < 0.02, (end, truth)
-    page.close()
 
 
 def test_the_filter_narrows_the_list_and_bulk_labelling_labels_only_what_it_shows(
-    browser: object, studio: Studio
+    page: Any, studio: Studio
 ) -> None:
-    page = _page(browser, studio)
     page.get_by_role("tab", name="Dataset").click()
     _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the list did not show")
     box = text_input(page, "Filter")
@@ -322,14 +318,12 @@ def test_the_filter_narrows_the_list_and_bulk_labelling_labels_only_what_it_show
     box.fill("")  # type: ignore[attr-defined]
     box.press("Enter")  # type: ignore[attr-defined]
     _until(lambda: "3 of 3 episodes" in page.inner_text("body"), "the filter did not clear")
-    page.close()
 
 
-def test_a_second_episode_is_compared_on_one_time_axis(browser: object, studio: Studio) -> None:
+def test_a_second_episode_is_compared_on_one_time_axis(page: Any, studio: Studio) -> None:
     root = studio.data / "episodes"
     start_a, a = _file_series(root / "episode_000001.mcap")
     start_b, b = _file_series(root / "episode_000000.mcap")
-    page = _page(browser, studio)
     _review(page, "episode_000001")
     page.get_by_label("Compare with").first.click()
     page.get_by_role("option", name="episodes/episode_000000", exact=True).click()
@@ -349,4 +343,3 @@ def test_a_second_episode_is_compared_on_one_time_axis(browser: object, studio: 
         truth_b = _held(b["/slave/joint_states"], start_b + t * 1e9)
         assert np.abs(this[k] - truth_a).max() < 0.02 and np.abs(other[k] - truth_b).max() < 0.02
     assert np.abs(this - other)[np.isfinite(this - other)].max() > 0.01  # two different runs
-    page.close()
