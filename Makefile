@@ -16,7 +16,7 @@ setup: $(STAMP)
 # packages (apt) install beside the Python ones. pip compiles no bytecode (it does so file by
 # file, for every file of every wheel); importing the project's modules once afterwards writes
 # it for what they use, which the tests' processes then read even where PYTHONDONTWRITEBYTECODE
-# is set (measured: 65 + 13 s instead of 126 s; without the import, pytest took 47 s longer).
+# is set: setup and the tests' start are both faster (docs/studio_performance.md).
 $(STAMP): pyproject.toml scripts/setup_system.sh scripts/write_bytecode.py
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	@bash scripts/setup_system.sh & sys=$$!; fail=0; \

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple, get_args, get_type_hints
 
 
 class PolicyError(ValueError):
@@ -47,6 +47,30 @@ def view_mask(variant: str) -> tuple[bool, ...]:
     return tuple(key in VARIANTS[variant] for key in VIEW_KEYS)
 
 
+def flag(default: Any, help: str, metavar: str | None = None) -> Any:
+    """A config field that `safenight train` sets with `--field-name` (unset: the preset's
+    value); the flag's type is the field's, its help this text."""
+    return field(default=default, metadata={"flag": help, "metavar": metavar})
+
+
+class Flag(NamedTuple):
+    name: str  # the field's
+    kind: type  # int, float, str or bool (a `--x/--no-x` switch)
+    help: str
+    metavar: str | None
+
+
+def flag_fields(cls: type) -> tuple[Flag, ...]:
+    """The fields of config class `cls` declared with `flag(...)`, in their order."""
+    hints = get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        if "flag" in f.metadata:
+            kind = next((a for a in get_args(hints[f.name]) if a is not type(None)), hints[f.name])
+            out.append(Flag(f.name, kind, f.metadata["flag"], f.metadata["metavar"]))
+    return tuple(out)
+
+
 def _positive(obj: object, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
@@ -61,35 +85,40 @@ class ModelConfig:
     variant: str = "rgbtd"
     # Vision: images are resized from the 224 px observation to `image_size` before encoding.
     image_size: int = 224
-    backbone: str = "vit"
-    backbone_path: str | None = None  # local directory of a `transformers` vision tower ("hf")
+    backbone: str = flag("vit", "vision backbone: " + ", ".join(VISION_BACKBONES))
+    backbone_path: str | None = flag(None, "local transformers directory for --backbone hf")
     patch_size: int = 16
     vision_dim: int = 384
     vision_depth: int = 6
     vision_heads: int = 6
     vision_keypoints: int = 16  # tokens per view of the `keypoints` backbone
-    keypoint_temperature: float = 1.0  # its spatial softmax's initial temperature (learned)
+    keypoint_temperature: float = flag(
+        1.0, "keypoints backbone: the spatial softmax's initial temperature (learned)"
+    )
     # `keypoints` backbone: each keypoint's (u, v) also enters as sin / cos at F octaves
     # (pi 2^0 .. pi 2^(F-1)), so a shift of a pixel or two moves its token by O(1) (0: (u, v) only).
-    keypoint_fourier: int = 0
-    # FiLM of the vision tokens by the prompt token (Perez et al. 2018, as RT-1 conditions its
-    # image encoder on the instruction): z <- z * (1 + gamma(p)) + beta(p) (policy/model.py).
-    prompt_film: bool = False
+    keypoint_fourier: int = flag(
+        0, "keypoints backbone: sin/cos features of the keypoint coordinates at F octaves", "F"
+    )
     # `keypoints` backbone only: the prompt scales the feature channels its spatial softmax reads
     # (a_k(F * (1 + gamma(p)))), so where each keypoint looks depends on the instruction and its
     # coordinates can say "the prompted bottle is on the left" directly (policy/model.py).
-    prompt_keypoints: bool = False
+    prompt_keypoints: bool = flag(
+        False, "keypoints backbone: the prompt steers where the keypoints look"
+    )
     # `keypoints` backbone only: each view's keypoints pick their cells from the features of all
     # three views at that cell (the RGB-D and thermal cameras aim at the bench from ~10 cm apart:
     # a bottle's centre lands 0.4-1.5 px apart in the 64 px views, under half a cell of the
     # keypoint grid), not from their own view's alone: "a bottle in RGB that is not warm in
     # thermal" (the cold bottle, near ambient) is then one linear read-out at a cell instead of
     # a comparison the head must learn across tokens (policy/backbones.py).
-    keypoint_cross_view: bool = False
+    keypoint_cross_view: bool = flag(
+        False, "keypoints backbone: keypoints read all three views at a cell"
+    )
     # Centre the frozen prompt embeddings on the mean of the training prompts' (set by the
     # trainer, saved with the weights), as state and actions are standardised: the part the
     # prompts share says nothing about which object to take; what is left tells them apart.
-    prompt_center: bool = False
+    prompt_center: bool = flag(False, "centre the prompt embeddings on the training prompts' mean")
     # The thermal camera gain the training episodes were recorded with ("auto": per-frame AGC,
     # "ambient": ambient-referenced; studio/sim/thermal.py). Set by the trainer from the episodes'
     # metadata, not chosen: evaluation renders the thermal view with the same gain.
@@ -170,16 +199,16 @@ DEFAULT_RGB_CROP = 0.7
 class TrainConfig:
     """Optimiser and schedule; defaults are the paper's (AdamW, 3e-5 cosine, 5% warm-up)."""
 
-    steps: int = 5000  # optimiser steps
+    steps: int = flag(5000, "optimiser steps")
     batch_size: int = 16  # per process, per micro-step
-    grad_accum: int = 8
-    lr: float = 3e-5
+    grad_accum: int = flag(8, "micro-batches per step")
+    lr: float = flag(3e-5, "peak learning rate")
     betas: tuple[float, float] = (0.95, 0.999)
     eps: float = 1e-8
     weight_decay: float = 1e-4
     warmup_frac: float = 0.05
     grad_clip: float = 1.0
-    seed: int = 0
+    seed: int = flag(0, "seed of the weights, the sampling and the augmentation")
     log_every: int = 10
     checkpoint_every: int = 500
     keep_checkpoints: int = 2
@@ -187,17 +216,32 @@ class TrainConfig:
     # Oversampling of each episode's first `early_steps` samples, where the demonstration
     # commits to a target while the arm's state does not reveal which one yet: a fraction
     # `early_frac` of every batch is drawn from them (0: uniform over all samples).
-    early_frac: float = 0.0
-    early_steps: int = 10
+    early_frac: float = flag(
+        0.0, "fraction of each batch from the first --early-steps samples of episodes"
+    )
+    early_steps: int = flag(10, "see --early-frac")
     # The smallest area fraction the RGB view's random resized crop keeps (policy/augment.py);
     # 1.0: no crop (the photometric perturbations stay).
-    rgb_crop: float = DEFAULT_RGB_CROP
+    rgb_crop: float = flag(
+        DEFAULT_RGB_CROP,
+        "smallest area fraction the RGB random resized crop keeps, in (0, 1]; 1: no crop",
+        "F",
+    )
     # False: the RGB view gets the crop only, none of the photometric perturbations (brightness,
     # contrast, saturation, channel gain, noise); the ablation of the asymmetric augmentation.
-    rgb_photometric: bool = True
+    rgb_photometric: bool = flag(
+        True,
+        "the RGB view's photometric augmentation (brightness, contrast, saturation, colour gain, "
+        "noise); --no-rgb-photometric keeps the crop only",
+    )
     # How many times more often a sample of a correction episode (operator `correction`:
     # `safenight improve`'s takeovers) is drawn than a demonstration's; 1.0: all uniform.
-    correction_weight: float = 1.0
+    correction_weight: float = flag(
+        1.0,
+        "draw samples of correction episodes (safenight improve) W times as often as a "
+        "demonstration's (1: uniform)",
+        "W",
+    )
 
     def __post_init__(self) -> None:
         _positive(self, "steps", "batch_size", "grad_accum", "lr", "log_every")
@@ -241,7 +285,13 @@ class RunConfig:
         try:
             train = dict(data["train"])
             train["betas"] = tuple(train["betas"])
-            return cls(model=ModelConfig(**data["model"]), train=TrainConfig(**train))
+            model = dict(data["model"])
+            if model.pop("prompt_film", False):  # the FiLM ablation, removed: it did not help
+                raise PolicyError(
+                    "this run was trained with prompt_film, which this version no longer has "
+                    "(docs/experiments/2026-12-13-cpu-preset.md); train it again without it"
+                )
+            return cls(model=ModelConfig(**model), train=TrainConfig(**train))
         except (KeyError, TypeError) as exc:
             raise PolicyError(
                 f"not a run config ({exc}); expected keys 'model' and 'train'"
@@ -277,11 +327,9 @@ PRESETS: dict[str, RunConfig] = {
             log_every=10,
             checkpoint_every=250,
             early_frac=0.5,
-            # No random resized crop of the RGB view: at 64 px it moves a point of the view by up
-            # to 6 px at its centre and 13 px at its edges with the action unchanged, so RGB
-            # cannot tell the policy where to grasp
-            # (docs/training.md, "The RGB crop and the grasp's aim"); the photometric
-            # perturbations stay.
+            # No random resized crop of the RGB view: at 64 px it shifts the view by several
+            # pixels with the action unchanged, so RGB cannot tell the policy where to grasp
+            # (docs/experiments/2026-12-17-rgb-crop.md); the photometric perturbations stay.
             rgb_crop=1.0,
         ),
     ),

@@ -14,19 +14,11 @@ block. Its norms (adaLN-Zero) are conditioned on the flow time and on the prompt
 so the instruction ("hot" or "cold") modulates every block directly instead of only being one
 key among 3 T + 1 in cross-attention: the choice of bottle is an interaction (an XOR) of the
 prompt with where the thermal view is bright, which a multiplicative gate expresses at once.
-With `prompt_film`, the prompt also FiLMs the projected vision tokens before the DiT sees them,
-
-    z_i <- z_i * (1 + gamma(p)) + beta(p),    (gamma, beta) = W_f LayerNorm(p),  W_f ~ N(0, 1/D)
-
-so a token that says "bright blob on the left" can read "target on the left" under one prompt
-and "target on the right" under the other. W_f is not zero-initialised (RT-1's FiLM layers are):
-with balanced data neither the image nor the prompt alone predicts the side, only their product
-does, and from a zero start that product gets no gradient; at unit gain the two prompts' gammas
-differ by O(1) per channel from the first step. (Measured, docs/training.md: that alone did not
-make the cpu preset learn the choice within 500 steps: the prompt-only part of the FiLM swamps
-the product.) With `prompt_keypoints` (the cpu preset) the prompt instead scales the channels
-the keypoint encoder's spatial softmax reads (policy/backbones.py): a prompt-only shift cancels
-in the softmax, and the keypoints' coordinates say where the *prompted* object is.
+(A FiLM of the vision tokens by the prompt was tried and did not help:
+docs/experiments/2026-12-13-cpu-preset.md.) With `prompt_keypoints` (the cpu preset) the prompt
+instead scales the channels the keypoint encoder's spatial softmax reads (policy/backbones.py):
+a prompt-only shift cancels in the softmax, and the keypoints' coordinates say where the
+*prompted* object is.
 `velocity(..., need_weights=True)` returns those cross-attention weights for the attention
 analysis.
 """
@@ -155,12 +147,6 @@ class VLAModel(nn.Module):
             self.keypoint_gain = nn.Sequential(nn.LayerNorm(D, elementwise_affine=False), gain)
         if cfg.prompt_center:  # the training prompts' mean embedding (policy/train.py sets it)
             self.register_buffer("text_mean", torch.zeros(cfg.text_dim))
-        self.film: nn.Sequential | None = None
-        if cfg.prompt_film:  # W_f: FiLM of the vision tokens by the prompt; init: see above
-            film = nn.Linear(D, 2 * D)
-            nn.init.normal_(film.weight, std=D**-0.5)
-            nn.init.zeros_(film.bias)
-            self.film = nn.Sequential(nn.LayerNorm(D, elementwise_affine=False), film)
         self.blocks = nn.ModuleList(
             DiTBlock(D, cfg.dit_heads, cfg.mlp_ratio) for _ in range(cfg.dit_depth)
         )
@@ -219,9 +205,6 @@ class VLAModel(nn.Module):
         """The context from projected vision tokens `(B, 3 T, D)`, text `(B, text_dim)` and the
         normalised state `(B, state_dim)`."""
         prompt = self.prompt_token(text)  # (B, D)
-        if self.film is not None:
-            gamma, beta = self.film(prompt).chunk(2, dim=-1)
-            vision = vision * (1.0 + gamma[:, None]) + beta[:, None]
         return Context(
             torch.cat([vision, prompt[:, None]], dim=1),
             self.state_enc(state.float())[:, None],

@@ -7,6 +7,8 @@ shapes, unknown names, invalid configuration.
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class SafetyError(Exception):
     """Root of every error raised by `policy.safety`."""
@@ -18,3 +20,16 @@ class SafetyConfigError(SafetyError, ValueError):
 
 class SafetyInputError(SafetyError, ValueError):
     """An argument has the wrong shape or type (a programming error, not a sensor glitch)."""
+
+
+def real_array(name: str, value: object) -> np.ndarray:
+    """`value` as a float array; strings, complex numbers and objects are a caller's error."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as e:
+        raise SafetyInputError(f"{name} must be an array of real numbers: {e}") from None
+    if arr.dtype.kind not in "biuf":
+        raise SafetyInputError(
+            f"{name} must be an array of real numbers (bool, int or float), got dtype {arr.dtype}"
+        )
+    return arr.astype(float, copy=False)

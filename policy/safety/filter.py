@@ -53,12 +53,12 @@ from policy.safety import assess, kernels
 from policy.safety.barriers import MeshBarriers, SphereBarriers
 from policy.safety.config import FilterConfig
 from policy.safety.distance import Environment
-from policy.safety.errors import SafetyConfigError, SafetyInputError
+from policy.safety.errors import SafetyConfigError, SafetyInputError, real_array
 from policy.safety.kinematics import N_JOINTS, PandaKinematics
 from policy.safety.primitives import Primitive
 from policy.safety.qp import QpSolver, QpStatus, make_solver
 from policy.safety.recovery import checked, fallback_step
-from policy.safety.result import FilterResult, FilterStatus
+from policy.safety.result import FilterResult, FilterStatus, StepRecord, summarize
 from policy.safety.spheres import DEFAULT_SPHERES
 from policy.safety.workcells import workcell
 
@@ -192,7 +192,7 @@ class SafetyFilter:
     def step(self, q: np.ndarray, u_vla: np.ndarray) -> FilterResult:
         """Filter one command: q (7,) [rad], u_vla (6,) or (7,) with the gripper last."""
         t0 = time.perf_counter()
-        q, u = _real_array("q", q), _real_array("u_vla", u_vla)
+        q, u = real_array("q", q), real_array("u_vla", u_vla)
         if q.shape != (N_JOINTS,):
             raise SafetyInputError(f"q must have shape (7,), got {q.shape}")
         if u.shape not in ((6,), (7,)):
@@ -269,9 +269,8 @@ class SafetyFilter:
             return self._stopped(t0, "too_many_constraints", gripper, dq_nom, J, h, active)
         if corrections and not reason:
             reason = "corrected"
-        return self._result(
-            t0, status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper
-        )
+        step = StepRecord(status, reason, dq, dq_nom, J, h, active, A, lower, solve_us, gripper)
+        return self._summary(step, t0)
 
     # -- helpers ---------------------------------------------------------------------------
 
@@ -322,45 +321,9 @@ class SafetyFilter:
                 return dq
         return None
 
-    def _result(
-        self,
-        t0: float,
-        status: FilterStatus,
-        reason: str,
-        dq: np.ndarray,
-        dq_nom: np.ndarray,
-        J: np.ndarray,
-        h: np.ndarray,
-        active: np.ndarray,
-        A: np.ndarray | None,
-        lower: np.ndarray | None,
-        solve_us: float,
-        gripper: float | None,
-    ) -> FilterResult:
-        if A is None or lower is None:
-            A, lower = _NO_ROWS, _NO_ERRORS
-        ee, ee_nom, gap, h_min, parts, prims, h_act, binding = kernels.summary(
-            J, dq, dq_nom, h, active, A, lower, self._n_prims, 1e-6
-        )
-        return FilterResult(
-            status=status,
-            reason=reason,
-            dq_safe=dq,
-            dq_nominal=dq_nom,
-            ee_delta_safe=ee,
-            ee_delta_nominal=ee_nom,
-            intervened=gap > self.config.intervention_tol_rad or status is not FilterStatus.SOLVED,
-            intervention_rad=gap,
-            h_min_m=h_min,
-            active_pairs=(parts, prims),
-            active_h_m=h_act,
-            active_binding=binding,
-            solve_time_us=solve_us,
-            step_time_us=(time.perf_counter() - t0) * 1e6,
-            gripper=gripper,
-            sphere_names=self.part_names,
-            primitive_names=self._env.names,
-        )
+    def _summary(self, step: StepRecord, t0: float) -> FilterResult:
+        names = (self.part_names, self._env.names)
+        return summarize(step, t0, names, self.config.intervention_tol_rad)
 
     def _stopped(
         self,
@@ -374,34 +337,5 @@ class SafetyFilter:
         solve_us: float = 0.0,
     ) -> FilterResult:
         logger.debug("safety filter stopped: %s", reason)
-        dq_nom = np.zeros(N_JOINTS) if dq_nom is None else dq_nom
-        J = np.zeros((6, N_JOINTS)) if J is None else J
-        h = np.full(1, np.nan) if h is None else h
-        active = _NO_PAIRS if active is None else active
-        return self._result(
-            t0,
-            FilterStatus.STOPPED,
-            reason,
-            np.zeros(N_JOINTS),
-            dq_nom,
-            J,
-            h,
-            active,
-            None,
-            None,
-            solve_us,
-            gripper,
-        )
-
-
-def _real_array(name: str, value: object) -> np.ndarray:
-    """`value` as a float array; strings, complex numbers and objects are a caller's error."""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as e:
-        raise SafetyInputError(f"{name} must be an array of real numbers: {e}") from None
-    if arr.dtype.kind not in "biuf":
-        raise SafetyInputError(
-            f"{name} must be an array of real numbers (bool, int or float), got dtype {arr.dtype}"
-        )
-    return arr.astype(float, copy=False)
+        step = StepRecord.stopped(reason, gripper, dq_nom, J, h, active, solve_us)
+        return self._summary(step, t0)

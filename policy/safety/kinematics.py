@@ -29,13 +29,13 @@ from policy.safety.panda import (
     ARM_JOINTS,
     FINGER_JOINTS,
     FLANGE_LINK,
+    N_JOINTS,
     EndEffector,
     end_effector,
     panda_urdf_path,
 )
 from policy.safety.spheres import DEFAULT_SPHERES, SphereModel, sphere_model
 
-N_JOINTS = 7
 TCP_FRAME = "safety_tcp"
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 ARM_JOINTS: tuple[str, ...] = tuple(f"panda_joint{i}" for i in range(1, 8))
+N_JOINTS = len(ARM_JOINTS)
 FINGER_JOINTS: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
 FLANGE_LINK = "panda_link8"
 FINGER_OPEN_M = 0.04  # per finger [m]

@@ -6,12 +6,16 @@ the recorder stores `as_dict()` on `/safety/filter`.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from enum import Enum
 from functools import cached_property
 from typing import Any
 
 import numpy as np
+
+from policy.safety import kernels
+from policy.safety.panda import N_JOINTS
 
 
 class FilterStatus(str, Enum):
@@ -94,3 +98,80 @@ class FilterResult:
             "step_time_us": self.step_time_us,
             "gripper": self.gripper,
         }
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What `SafetyFilter.step` decided, before it is summarised into a `FilterResult`: the
+    joint steps (7,) [rad], the TCP Jacobian (6, 7), every pair's h (n,) [m], the rows (active
+    pairs, A (m, 7), their lower bounds; None: no rows), solver time [us] and the gripper."""
+
+    status: FilterStatus
+    reason: str
+    dq: np.ndarray
+    dq_nom: np.ndarray
+    J: np.ndarray
+    h: np.ndarray
+    active: np.ndarray
+    A: np.ndarray | None
+    lower: np.ndarray | None
+    solve_us: float
+    gripper: float | None
+
+    @classmethod
+    def stopped(
+        cls,
+        reason: str,
+        gripper: float | None,
+        dq_nom: np.ndarray | None = None,
+        J: np.ndarray | None = None,
+        h: np.ndarray | None = None,
+        active: np.ndarray | None = None,
+        solve_us: float = 0.0,
+    ) -> StepRecord:
+        """Zero motion, with whatever the step had computed before it stopped."""
+        return cls(
+            FilterStatus.STOPPED,
+            reason,
+            np.zeros(N_JOINTS),
+            np.zeros(N_JOINTS) if dq_nom is None else dq_nom,
+            np.zeros((6, N_JOINTS)) if J is None else J,
+            np.full(1, np.nan) if h is None else h,
+            np.zeros(0, dtype=np.int64) if active is None else active,
+            None,
+            None,
+            solve_us,
+            gripper,
+        )
+
+
+def summarize(
+    s: StepRecord, t0: float, names: tuple[tuple[str, ...], tuple[str, ...]], tol_rad: float
+) -> FilterResult:
+    """The `FilterResult` of step `s` begun at `t0` (perf_counter), for a robot with these
+    (part names, primitive names); it intervened when dq moved off the nominal by > tol_rad."""
+    parts_names, prim_names = names
+    A = np.zeros((0, N_JOINTS)) if s.A is None else s.A
+    lower = np.zeros(0) if s.lower is None else s.lower
+    ee, ee_nom, gap, h_min, parts, prims, h_act, binding = kernels.summary(
+        s.J, s.dq, s.dq_nom, s.h, s.active, A, lower, len(prim_names), 1e-6
+    )
+    return FilterResult(
+        status=s.status,
+        reason=s.reason,
+        dq_safe=s.dq,
+        dq_nominal=s.dq_nom,
+        ee_delta_safe=ee,
+        ee_delta_nominal=ee_nom,
+        intervened=gap > tol_rad or s.status is not FilterStatus.SOLVED,
+        intervention_rad=gap,
+        h_min_m=h_min,
+        active_pairs=(parts, prims),
+        active_h_m=h_act,
+        active_binding=binding,
+        solve_time_us=s.solve_us,
+        step_time_us=(time.perf_counter() - t0) * 1e6,
+        gripper=s.gripper,
+        sphere_names=parts_names,
+        primitive_names=prim_names,
+    )

@@ -21,14 +21,12 @@ import viser
 
 from recorder import Dataset
 from recorder.catalog import EpisodeRow
-from recorder.maintenance import FOREIGN
 from recorder.timeline import Timeline, episode_timeline
 from studio.app import episode_list as listing
 from studio.app.compare import ComparePanel
 from studio.app.control import Control, Shared, from_client, set_value
 from studio.app.episode_view import EpisodeView
 from studio.app.export_panel import ExportPanel
-from studio.app.fields import plain
 from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir, clean_text
@@ -238,19 +236,9 @@ class DatasetTab:
         """(worker) Re-read the catalog (indexes files it has not seen) and redraw the list."""
         every, attention = self.dataset.episodes()
         rows = self._rows = listing.shown(every, self.filter.value, self.sort.value)
-        problems = sum(f.status != FOREIGN for f in attention)
-        foreign = len(attention) - problems
-        notes = []
-        if problems:
-            notes.append(f"{problems} file(s) need <code>safenight dataset check --repair</code>")
-        if foreign:
-            notes.append(
-                f"{foreign} other MCAP file(s) here are not Safe-Night episodes "
-                "(<code>safenight dataset list</code> says what they hold)"
-            )
         self.list_md.content = listing.table(
             rows, len(every), lambda r: self._thumbs.get(self.dataset.path(r))
-        ) + "".join(f'<p style="font-size:0.8em;padding:0 0.75em">{n}</p>' for n in notes)
+        ) + listing.attention_html([f.status for f in attention])
         ids = tuple(r.episode_id for r in rows) or (NONE,)
         current = self.pick.value
         self.pick.options = ids
@@ -269,18 +257,7 @@ class DatasetTab:
         self.failure.label = "Failure (F) ✓" if label == "failure" else "Failure (F)"
         self.success.color = "gray" if label == "failure" else "green"
         self.failure.color = "gray" if label == "success" else "red"
-        if row is None:
-            self.details.content = ""
-            return
-        trim = f"{row.trim_start_s or 0:.1f} - {row.trim_end_s or row.duration_s:.1f} s"
-        hz = {k: v / row.duration_s for k, v in row.messages.items()} if row.duration_s else {}
-        rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in sorted(hz.items()) if v >= 1) or "-"
-        self.details.content = (
-            f"**{row.episode_id}** · {row.scenario}/{row.variant} · {row.lighting} · "
-            f"*{plain(row.prompt)}*  \nlabel **{row.label}** · trim {trim} · "
-            f"note: {plain(row.note) if row.note else '-'}  \n"
-            f"{rates}"
-        )
+        self.details.content = "" if row is None else listing.details_markdown(row)
 
     def _load(self, *, switch_view: bool = True) -> None:
         ref = self.pick.value

@@ -19,6 +19,8 @@ import viser
 from recorder import EpisodeReader, topics
 from recorder.catalog import EpisodeRow
 from recorder.errors import RecorderError
+from recorder.maintenance import FOREIGN
+from studio.app.fields import plain
 
 log = logging.getLogger(__name__)
 THUMB_PX = 48
@@ -140,3 +142,33 @@ def confirm_bulk(
         on_yes()
 
     no.on_click(lambda _: modal.close())
+
+
+def details_markdown(row: EpisodeRow) -> str:
+    """The picked episode's details line: id, scenario, prompt (as text), label, trim, note and
+    the topics' rates."""
+    trim = f"{row.trim_start_s or 0:.1f} - {row.trim_end_s or row.duration_s:.1f} s"
+    hz = {k: v / row.duration_s for k, v in row.messages.items()} if row.duration_s else {}
+    rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in sorted(hz.items()) if v >= 1) or "-"
+    return (
+        f"**{row.episode_id}** · {row.scenario}/{row.variant} · {row.lighting} · "
+        f"*{plain(row.prompt)}*  \nlabel **{row.label}** · trim {trim} · "
+        f"note: {plain(row.note) if row.note else '-'}  \n"
+        f"{rates}"
+    )
+
+
+def attention_html(statuses: list[str]) -> str:
+    """Lines under the table for the files the catalog could not list (`Dataset.episodes`'s
+    second list, by status): damaged ones to repair, other programs' MCAP files."""
+    problems = sum(s != FOREIGN for s in statuses)
+    foreign = len(statuses) - problems
+    notes = []
+    if problems:
+        notes.append(f"{problems} file(s) need <code>safenight dataset check --repair</code>")
+    if foreign:
+        notes.append(
+            f"{foreign} other MCAP file(s) here are not Safe-Night episodes "
+            "(<code>safenight dataset list</code> says what they hold)"
+        )
+    return "".join(f'<p style="font-size:0.8em;padding:0 0.75em">{n}</p>' for n in notes)

@@ -5,10 +5,10 @@ Why not viser's image elements: viser applies incoming messages once per drawn 3
 a browser without a GPU (software WebGL and compositing, e.g. headless Chromium with
 `--disable-gpu`) the page's main thread also waits for every WebGL frame to be read back
 (`CommandBufferHelper::Finish` in a Chromium trace). With the two arms moving a frame takes
-0.2-0.5 s there, and nothing else on that page, the panes included, moves meanwhile: 2-3 pane
-frames/s. An `<img>` fed outside viser's message queue but on the same page is held back the
-same way (measured 1.7-1.9 fps); one in a *cross-site* iframe gets its own renderer process
-(site isolation) and draws 20-23 fps beside the same 3D view (the prototype of this module).
+a large fraction of a second there, and nothing else on that page, the panes included, moves
+meanwhile. An `<img>` fed outside viser's message queue but on the same page is held back the
+same way; one in a *cross-site* iframe gets its own renderer process (site isolation) and
+draws at the stream's rate beside the same 3D view (figures: docs/studio_performance.md).
 
 So each pane is an `<iframe>` in the Teleop tab whose `srcdoc` forwards it to this server under
 the *other* loopback name (the page on 127.0.0.1 loads its panes from localhost and vice versa:
@@ -30,8 +30,8 @@ A pane document holds its stream open only while its picture is in view (an
 IntersectionObserver): one in a hidden tab or folder, or scrolled away, closes it and opens it
 again when shown, getting the newest picture at once. Besides sparing the encoding of unseen
 panes, this keeps the page within the browser's 6 connections per host and port: the studio
-has 8 panes (3 Teleop, 2 Replay, 3 Dataset), and with all streaming, the Dataset tab's panes
-past the sixth connection waited forever (a failed test run of 8e3940c).
+has 8 panes (3 Teleop, 2 Replay, 3 Dataset), and with all streaming, the panes past the
+sixth connection would wait forever.
 `publish` encodes a pane only while a stream of it is open; it keeps the newest picture of one
 nobody watches, encoded when a stream opens (a pane shown after the picture was published).
 The Teleop tab's live panes, the Dataset tab's review panes and the Replay tab's rollout panes

@@ -13,93 +13,34 @@ import argparse
 import json
 from typing import Any
 
-from policy.config import PRESETS as _PRESETS
-from policy.config import VARIANTS as _VARIANTS
+from policy.config import PRESETS, VARIANTS, ModelConfig, TrainConfig, flag_fields
 
-# the names, from their one definition (policy.config imports no torch)
-VARIANTS = tuple(_VARIANTS)
-PRESETS = tuple(sorted(_PRESETS))
-
-
-# Model switches `--X/--no-X` (unset: the preset's value) and every ModelConfig field the CLI sets.
-_MODEL_SWITCHES = (
-    ("--prompt-film", "FiLM the vision tokens by the prompt"),
-    ("--prompt-keypoints", "keypoints backbone: the prompt steers where keypoints look"),
-    ("--prompt-center", "centre prompt embeddings on the training prompts' mean"),
-    ("--keypoint-cross-view", "keypoints backbone: keypoints read all three views at a cell"),
-)
-_MODEL_OVERRIDES = (
-    "backbone",
-    "prompt_film",
-    "prompt_keypoints",
-    "keypoint_temperature",
-    "keypoint_fourier",
-    "prompt_center",
-    "keypoint_cross_view",
-    "backbone_path",
-)
+# The config fields the command sets, each one `--field-name` (policy/config.py's `flag(...)`).
+SECTIONS = (("model", ModelConfig), ("train", TrainConfig))
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser("train", help="fine-tune the policy; prints JSON-lines progress")
     p.add_argument("data", metavar="DATA_DIR", help="recorded episodes, or synthetic[:EPISODES]")
-    p.add_argument("--variant", default="rgbtd", choices=VARIANTS, help="modalities fed")
-    p.add_argument("--preset", default="cpu", choices=PRESETS, help="model size and schedule")
-    p.add_argument("--steps", type=int, default=None, help="optimiser steps (preset default)")
+    p.add_argument("--variant", default="rgbtd", choices=tuple(VARIANTS), help="modalities fed")
+    p.add_argument("--preset", default="cpu", choices=sorted(PRESETS), help="model size, schedule")
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (resumes)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
-    p.add_argument("--seed", type=int, default=None, help="seed (preset default 0)")
-    p.add_argument("--grad-accum", type=int, default=None, help="micro-batches per step")
-    p.add_argument("--lr", type=float, default=None, help="peak learning rate (preset default)")
-    p.add_argument(
-        "--early-frac",
-        type=float,
-        default=None,
-        help="fraction of each batch from the first --early-steps samples of episodes",
-    )
-    p.add_argument("--early-steps", type=int, default=None, help="see --early-frac (10)")
-    p.add_argument(
-        "--correction-weight",
-        type=float,
-        default=None,
-        metavar="W",
-        help="draw samples of correction episodes (safenight improve) W times as often as a "
-        "demonstration's (default 1: uniform)",
-    )
-    p.add_argument(
-        "--rgb-crop",
-        type=float,
-        default=None,
-        metavar="F",
-        help="smallest area fraction the RGB random resized crop keeps, in (0, 1]; 1: no crop "
-        "(preset default: cpu 1, paper 0.7)",
-    )
-    p.add_argument(
-        "--rgb-photometric",
-        default=None,
-        action=argparse.BooleanOptionalAction,
-        help="the RGB view's photometric augmentation (brightness, contrast, saturation, "
-        "colour gain, noise); --no-rgb-photometric keeps the crop only (default: on)",
-    )
-    p.add_argument("--backbone", default=None, help="vision backbone: vit, cnn, keypoints or hf")
-    for flag, what in _MODEL_SWITCHES:
-        switch = argparse.BooleanOptionalAction
-        p.add_argument(flag, default=None, action=switch, help=f"{what} (preset default)")
-    p.add_argument(
-        "--keypoint-temperature",
-        type=float,
-        default=None,
-        help="keypoints backbone: initial spatial-softmax temperature (preset default)",
-    )
-    p.add_argument(
-        "--keypoint-fourier",
-        type=int,
-        default=None,
-        metavar="F",
-        help="keypoints backbone: sin/cos features of the keypoint coordinates at F octaves",
-    )
-    p.add_argument("--backbone-path", default=None, help="local transformers dir for --backbone hf")
+    for _, cls in SECTIONS:
+        for f in flag_fields(cls):
+            name, what = "--" + f.name.replace("_", "-"), f"{f.help} (preset default)"
+            if f.kind is bool:
+                action = argparse.BooleanOptionalAction
+                p.add_argument(name, default=None, action=action, help=what)
+            else:
+                p.add_argument(name, type=f.kind, default=None, metavar=f.metavar, help=what)
     p.set_defaults(func=run)
+
+
+def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The fields of config class `cls` the command line set."""
+    values = ((f.name, getattr(args, f.name)) for f in flag_fields(cls))
+    return {name: v for name, v in values if v is not None}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,23 +48,8 @@ def run(args: argparse.Namespace) -> int:
     from policy.data import open_source
     from policy.train import train
 
-    model: dict[str, Any] = {"variant": args.variant}
-    for key in _MODEL_OVERRIDES:
-        if getattr(args, key) is not None:
-            model[key] = getattr(args, key)
-    given = (
-        ("steps", args.steps),
-        ("seed", args.seed),
-        ("grad_accum", args.grad_accum),
-        ("lr", args.lr),
-        ("early_frac", args.early_frac),
-        ("early_steps", args.early_steps),
-        ("correction_weight", args.correction_weight),
-        ("rgb_crop", args.rgb_crop),
-        ("rgb_photometric", args.rgb_photometric),
-    )
-    overrides = {k: v for k, v in given if v is not None}
-    config = preset(args.preset, model=model, **overrides)
+    model = {"variant": args.variant, **given(args, ModelConfig)}
+    config = preset(args.preset, model=model, **given(args, TrainConfig))
     # Recorded views are decoded once per episode at the model's image size (decoded-sample
     # cache, policy/data_mcap.py), so a training step costs the forward / backward only.
     source = open_source(

@@ -32,17 +32,11 @@ log = logging.getLogger(__name__)
 # stage, done, total, detail
 Progress = Callable[[str, int, int, str], None]
 
-# Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one), as the
-# runs in docs/results.md and the reports beside it do. Buried: the thermal bloom moves the
-# keypoints by ~0.03 of the view over the whole area the target is drawn from; Fourier features
-# of the coordinates let the head read that in the preset's 1500 steps (docs/training.md,
-# "Buried"). Scenario III: without them an rgb run's first proposal does not depend on its RGB
-# view at all (`safenight view-reliance`: blanking it moves the proposal < 0.1 mm; single box
-# 10/20, chance), with them it reads it (single box 20/20; docs/training.md, "Do the policies
-# read their cameras?"). Hot/cold: with them and cross-view keypoints every run with a thermal
-# view read it (rgbt seeds 0-2 and rgbtd, 4 of 4; without the features 2 of 6), and the choice
-# beside the unseen distractor rose from 74/110 to 99/103 (docs/results_hot_cold_fourier.md;
-# this command's own sweep of it: docs/results_hot_cold_reproduce.md).
+# Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one). Fourier
+# features of the keypoint coordinates let the head read displacements of a few pixels (buried's
+# thermal bloom, Scenario III's box), and cross-view keypoints let hot/cold compare a bottle in RGB
+# with its heat at one cell; without them the measured runs did not read those views
+# (docs/experiments/2026-12-17-fourier-features.md).
 KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {
     "buried": {"keypoint_fourier": 6},
     "mirror": {"keypoint_fourier": 6},

@@ -207,35 +207,25 @@ def test_keypoints_follow_a_bright_spot_across_the_image():
     assert pooled.shape == (2, backbone.num_tokens, backbone.channels)
 
 
-def test_prompt_film_lets_the_prompt_gate_vision_tokens_from_the_first_step():
-    plain, film = _model(), _model(prompt_film=True)
-    images, text, state = _inputs()
-    other = -text  # two prompts on either side of their mean, as prompt_center makes them
-    vision = slice(film.token_layout["rgb"].start, film.token_layout["depth"].stop)
-    assert torch.equal(  # without FiLM the prompt is one token apart from the vision tokens
-        plain.encode(images, other, state).tokens[:, vision],
-        plain.encode(images, text, state).tokens[:, vision],
-    )
-    assert film.film is not None
-    with torch.no_grad():
-        gains = [film.film(film.text_proj(t))[:, : TINY.dit_dim] for t in (text, other)]
-    # the gains of the two prompts differ by O(1) at initialisation, so "bright on the left"
-    # x prompt is a feature the head can read at once rather than an XOR it must discover
-    assert (gains[0] - gains[1]).abs().mean() > 0.3
-    moved = film.encode(images, other, state).tokens[:, vision]
-    assert not torch.allclose(moved, film.encode(images, text, state).tokens[:, vision])
-
-
-def test_a_run_config_saved_before_keypoints_and_film_still_loads():
+def test_a_run_config_saved_before_the_keypoints_still_loads():
     data = PRESETS["cpu"].to_dict()
-    new = ("vision_keypoints", "keypoint_temperature", "prompt_film", "prompt_keypoints")
+    new = ("vision_keypoints", "keypoint_temperature", "prompt_keypoints")
     for key in (*new, "prompt_center", "keypoint_cross_view"):
         del data["model"][key]
     data["model"]["backbone"] = "vit"
     cfg = RunConfig.from_dict(data)
-    assert cfg.model.backbone == "vit" and cfg.model.prompt_film is False
+    assert cfg.model.backbone == "vit"
     assert cfg.model.prompt_keypoints is False and cfg.model.prompt_center is False
     assert cfg.model.keypoint_cross_view is False
+
+
+def test_a_run_trained_with_the_removed_film_switch_is_refused_and_one_without_it_loads():
+    data = PRESETS["tiny"].to_dict()
+    data["model"]["prompt_film"] = False  # as every run config saved before its removal has it
+    assert RunConfig.from_dict(data) == PRESETS["tiny"]
+    data["model"]["prompt_film"] = True
+    with pytest.raises(PolicyError, match="prompt_film"):
+        RunConfig.from_dict(data)
 
 
 def test_prompt_keypoints_lets_the_prompt_steer_where_each_keypoint_looks():

@@ -203,7 +203,7 @@ def test_early_frac_draws_that_share_of_each_batch_from_episode_starts(tmp_path)
 
 
 def test_prompt_center_stores_the_training_prompts_mean_so_two_prompts_become_opposite(tmp_path):
-    model = {"prompt_center": True, "prompt_film": True}
+    model = {"prompt_center": True}
     cfg = preset("tiny", model=model, steps=4, checkpoint_every=2)
     source = SyntheticEpisodes(4, 6, horizon=cfg.model.horizon, seed=1)
     assert len(source.prompts()) == 2

@@ -29,7 +29,7 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--out", str(out)]
     flags = ["--backbone", "keypoints", "--prompt-keypoints", "--keypoint-temperature", "0.2"]
     flags += ["--keypoint-fourier", "3", "--keypoint-cross-view"]
-    train_flags = ["--prompt-film", "--lr", "5e-4", "--rgb-crop", "1.0", "--device", "cpu"]
+    train_flags = ["--lr", "5e-4", "--rgb-crop", "1.0", "--device", "cpu"]
     train_flags += ["--no-rgb-photometric"]
     assert main([*argv, *flags, *train_flags]) == 0
     capsys.readouterr()
@@ -38,7 +38,7 @@ def test_model_flags_reach_the_run_config_and_unset_ones_keep_the_preset(tmp_pat
     assert config["train"]["rgb_photometric"] is False
     model = config["model"]
     assert model["backbone"] == "keypoints" and model["prompt_keypoints"] is True
-    assert model["keypoint_temperature"] == 0.2 and model["prompt_film"] is True
+    assert model["keypoint_temperature"] == 0.2 and "prompt_film" not in model
     assert model["keypoint_fourier"] == 3 and model["keypoint_cross_view"] is True
     assert model["prompt_center"] is False  # not given: the tiny preset's value
 
