@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
@@ -27,6 +28,14 @@ def register(sub: Any) -> None:
     p.add_argument("target", help=f"one of: {', '.join(sorted(BENCHES))}")
     p.add_argument("--json", action="store_true", help="print one JSON object (the default)")
     p.add_argument("--quick", action="store_true", help="fewer iterations (smoke run)")
+    p.add_argument(
+        "--docs",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write the figures as this target's section of a Markdown file "
+        "(docs/benchmarks.md), replacing its earlier one",
+    )
     p.set_defaults(func=run)
 
 
@@ -36,4 +45,11 @@ def run(args: argparse.Namespace) -> int:
     module, func = BENCHES[args.target].split(":")
     figures = getattr(importlib.import_module(module), func)(quick=args.quick)
     print(json.dumps(figures, indent=None if args.json else 2, sort_keys=False))
+    if args.docs is not None:
+        from studio.bench.docs import write
+        from studio.eval.report import machine
+
+        quick = " --quick" if args.quick else ""
+        command = f"safenight bench {args.target}{quick} --json --docs {args.docs}"
+        write(args.docs, args.target, command, figures, machine())
     return 0

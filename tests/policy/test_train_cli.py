@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import re
 
+import pytest
 import torch
 
 from studio.cli import main
@@ -62,9 +64,18 @@ def test_train_command_rejects_bad_input_with_exit_2(tmp_path, capsys):
     assert "invalid choice: 'ir'" in capsys.readouterr().err
 
 
-def test_bench_policy_reports_its_figures(capsys):
-    assert main(["bench", "policy", "--quick", "--json"]) == 0
+def test_bench_policy_reports_its_figures_and_replaces_its_section_of_the_docs(tmp_path, capsys):
+    docs = tmp_path / "benchmarks.md"
+    stale = "<!-- bench:policy -->\n## old\n| `act_ms` | 999 |\n<!-- /bench:policy -->\n"
+    other = "<!-- bench:sim -->\n## sim\n| `rtf` | 3 |\n<!-- /bench:sim -->\n"
+    docs.write_text(f"# Benchmarks\n\n{stale}\n{other}")
+    assert main(["bench", "policy", "--quick", "--json", "--docs", str(docs)]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["preset"] == "cpu" and figures["act_ms"] > 0
     assert figures["train_samples_per_s"] > 0
     assert figures["params"]["total"] >= figures["params"]["trainable"] > 0
+    text = docs.read_text()
+    assert text.count("<!-- bench:policy -->") == 1 and "999" not in text and other in text
+    rows = dict(re.findall(r"^\| `([^`]+)` \| (.+) \|$", text, re.M))
+    assert float(rows["act_ms"]) == pytest.approx(figures["act_ms"], rel=1e-3)
+    assert rows["params.total"] == str(figures["params"]["total"])
