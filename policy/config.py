@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, get_args, get_type_hints
+from typing import Any
+
+from policy.flags import flag
 
 
 class PolicyError(ValueError):
@@ -45,30 +47,6 @@ def view_mask(variant: str) -> tuple[bool, ...]:
     if variant not in VARIANTS:
         raise PolicyError(f"Unknown variant {variant!r}; available: {sorted(VARIANTS)}")
     return tuple(key in VARIANTS[variant] for key in VIEW_KEYS)
-
-
-def flag(default: Any, help: str, metavar: str | None = None) -> Any:
-    """A config field that `safenight train` sets with `--field-name` (unset: the preset's
-    value); the flag's type is the field's, its help this text."""
-    return field(default=default, metadata={"flag": help, "metavar": metavar})
-
-
-class Flag(NamedTuple):
-    name: str  # the field's
-    kind: type  # int, float, str or bool (a `--x/--no-x` switch)
-    help: str
-    metavar: str | None
-
-
-def flag_fields(cls: type) -> tuple[Flag, ...]:
-    """The fields of config class `cls` declared with `flag(...)`, in their order."""
-    hints = get_type_hints(cls)
-    out = []
-    for f in dataclasses.fields(cls):
-        if "flag" in f.metadata:
-            kind = next((a for a in get_args(hints[f.name]) if a is not type(None)), hints[f.name])
-            out.append(Flag(f.name, kind, f.metadata["flag"], f.metadata["metavar"]))
-    return tuple(out)
 
 
 def _positive(obj: object, *names: str) -> None:
@@ -171,9 +149,9 @@ class ModelConfig:
                 f"keypoints backbone needs image_size divisible by 4 and vision_keypoints >= 1, "
                 f"got {self.image_size}, {self.vision_keypoints}"
             )
-        for flag in ("prompt_keypoints", "keypoint_cross_view"):
-            if getattr(self, flag) and self.backbone != "keypoints":
-                raise PolicyError(f"{flag} needs backbone 'keypoints', got {self.backbone!r}")
+        for switch in ("prompt_keypoints", "keypoint_cross_view"):
+            if getattr(self, switch) and self.backbone != "keypoints":
+                raise PolicyError(f"{switch} needs backbone 'keypoints', got {self.backbone!r}")
         if self.backbone == "cnn" and self.image_size % 8:
             raise PolicyError(
                 f"cnn backbone needs image_size divisible by 8, got {self.image_size}"

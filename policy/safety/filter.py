@@ -325,17 +325,7 @@ class SafetyFilter:
         names = (self.part_names, self._env.names)
         return summarize(step, t0, names, self.config.intervention_tol_rad)
 
-    def _stopped(
-        self,
-        t0: float,
-        reason: str,
-        gripper: float | None,
-        dq_nom: np.ndarray | None = None,
-        J: np.ndarray | None = None,
-        h: np.ndarray | None = None,
-        active: np.ndarray | None = None,
-        solve_us: float = 0.0,
-    ) -> FilterResult:
+    def _stopped(self, t0: float, reason: str, gripper: float | None, *known: Any) -> FilterResult:
+        """Zero motion; `known`: what the step had computed (`StepRecord.stopped`'s order)."""
         logger.debug("safety filter stopped: %s", reason)
-        step = StepRecord.stopped(reason, gripper, dq_nom, J, h, active, solve_us)
-        return self._summary(step, t0)
+        return self._summary(StepRecord.stopped(reason, gripper, *known), t0)

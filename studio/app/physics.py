@@ -59,7 +59,7 @@ class PhysicsThread(threading.Thread):
     # ---- requests ----------------------------------------------------------------------------
     def _apply(self, req: Requests) -> None:
         if req.world is not None:
-            self.recording.end(keep=True)
+            self.recording.end(keep=True, success=self.world.success())
             try:
                 world = World(req.world)
             except Exception as exc:  # one bad request must not stop the bench for everyone
@@ -111,7 +111,7 @@ class PhysicsThread(threading.Thread):
             self._record_pending = None
             if rec.sink is None:
                 return
-            rec.end(keep=what == "stop")
+            rec.end(keep=what == "stop", success=self.world.success())
             self.session.sink = None
             return
         if rec.busy and rec.sink is None:
@@ -167,7 +167,7 @@ class PhysicsThread(threading.Thread):
             elif ahead < -MAX_LAG_S:
                 t_wall0, i0 = time.perf_counter(), self.session.step_index
             self._publish()
-        self.recording.end(keep=True, wait=True)
+        self.recording.end(keep=True, wait=True, success=self.world.success())
 
     def _should_hold(self) -> bool:
         """(lock held) hold the bench: hidden, and no episode recording or asked for."""

@@ -28,6 +28,7 @@ from studio.teleop.episode import episode_meta
 from studio.teleop.sink import offer_episode_start, offer_frames
 
 log = logging.getLogger(__name__)
+AUTO_NOTE = "auto-labelled by the scenario's success predicate when recording stopped"
 
 
 class OffsetSink:
@@ -116,24 +117,28 @@ class LiveRecording:
             offer_frames(sink, t_session_ns, frames)
             sink.add_transforms(t_session_ns, transforms)
 
-    def end(self, *, keep: bool, wait: bool = False) -> None:
-        """Close the open episode (saved, or discarded to trash/) on a saver thread."""
+    def end(self, *, keep: bool, wait: bool = False, success: bool | None = None) -> None:
+        """Close the open episode (saved, or discarded to trash/) on a saver thread; a saved
+        one is labelled by `success`, the scenario's predicate when it stopped (None: not)."""
         with self.lock:
             if self.sink is None:
                 return
             self.sink = None  # from here on neither thread adds to this episode
         self._saver = threading.Thread(
-            target=self._finish, args=(keep,), name="episode-saver", daemon=False
+            target=self._finish, args=(keep, success), name="episode-saver", daemon=False
         )
         self._saver.start()
         if wait:
             self._saver.join()
 
-    def _finish(self, keep: bool) -> None:
+    def _finish(self, keep: bool, success: bool | None) -> None:
         with self.lock:
             try:
                 if keep:
                     s = self.recorder.save_episode()
+                    if success is not None:  # as collect labels; the Dataset tab relabels
+                        label = "success" if success else "failure"
+                        self.recorder.catalog.set_label(s.episode_id, label, note=AUTO_NOTE)
                     msg = f"{s.episode_id}: {s.duration_s:.1f} s, {s.messages}"
                     log.info("saved %s", msg)
                     self._on_saved("saved", f"{s.episode_id} ({s.duration_s:.1f} s)")

@@ -42,7 +42,7 @@ class LiveFrame:
 
     snapshot: mujoco.MjData
     frames: Frames
-    T_world_target: np.ndarray | None  # set when the target moved other than by the gizmo
+    T_world_target: np.ndarray | None  # the gizmo's pose; set when moved other than by it
     fps: float
     T_base_target: np.ndarray | None = None  # the master's TCP target in its base frame, always
 
@@ -117,7 +117,9 @@ class SensorThread(threading.Thread):
                 t_session_ns = ph.session.t_ns
                 if self.state.master_target_version != target_version:
                     target_version = self.state.master_target_version
-                    T_target = ph.T_world_master_base() @ ph.session.master.T_base_target
+                    # drawn on the slave's target ghost (its base is the world origin), where
+                    # the slave will go, not on the master far from the objects
+                    T_target = ph.session.master.T_base_target.copy()
             try:
                 frames = rig.render(snap, k)
             except StudioError as exc:  # a bench camera gone: say so, go on with the simulator's

@@ -1,6 +1,7 @@
-"""The Teleop tab: scenario pickers, the master's EE gizmo, keyboard jog (I/K, J/L, U/O in world
-axes) and joint sliders, the gripper, Record / Stop / Discard (keys R and G), and the live
-RGB / thermal / depth panes with legends.
+"""The Teleop tab: scenario pickers, a gizmo on the slave's target (world axes), keyboard jog
+(I/K, J/L, U/O in world axes; with Shift, a turn about that axis) and joint sliders, the
+gripper, Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with
+legends.
 
 The panes are frames fed by `pane_stream.PaneStream`, outside viser's message queue (that
 module says why); the legends are viser HTML elements, refreshed every `LEGEND_EVERY_S`.
@@ -27,7 +28,7 @@ from studio.app.state import StudioState
 from studio.app.streaming import LiveFrame
 from studio.errors import StudioError
 from studio.sim.scenarios import REGISTRY
-from studio.sim.scene import LIGHTINGS, MASTER_BASE_M, SEED_MAX, World, WorldConfig
+from studio.sim.scene import LIGHTINGS, SEED_MAX, World, WorldConfig
 from studio.sim.sensors import DEPTH_CLIP_M, CameraModel
 
 DRAWN = "(drawn by seed)"
@@ -42,10 +43,17 @@ JOG_KEYS: dict[str, tuple[int, float, str]] = {
     "O": (2, -1.0, "Jog down (-z)"),
 }
 JOG_STEP_MM = (1, 50)  # accepted jog steps [mm]
+JOG_STEP_DEFAULT_MM = 10
+JOG_TURN_DEG = (1, 45)  # accepted turns per Shift+key [deg]
+KEYS_MD = (
+    "Keys (world axes): **I/K** forward/back, **J/L** left/right, **U/O** up/down; "
+    "**Shift** + the same key turns the tool about that axis; **G** gripper, **R** record / stop"
+)
 LEGEND_EVERY_S = 0.5
 PANES = (("rgb", "RGB"), ("thermal", "Thermal (Iron)"), ("depth", "Depth (Turbo, 0-5 m)"))
-T_WORLD_MASTER_BASE = np.eye(4)
-T_WORLD_MASTER_BASE[:3, 3] = MASTER_BASE_M
+# The gizmo sits on the slave's target ghost: the master's target in its base frame is the
+# slave's tool target in the slave's, and the slave's base is the world origin.
+T_WORLD_SLAVE_BASE = np.eye(4)
 
 
 def _T(wxyz: Any, position: Any) -> np.ndarray:
@@ -84,18 +92,15 @@ class TeleopTab:
             self.record = gui.add_button("Record (R)", color="red", icon=viser.Icon.PLAYER_RECORD)
             self.stop = gui.add_button("Stop and save", icon=viser.Icon.PLAYER_STOP)
             self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH)
-            jog = gui.add_number(
-                "Jog step [mm]",
-                initial_value=10,
-                step=1,
-                hint="keys I/K forward/back, J/L left/right, U/O up/down (world axes)",
-            )
-            self.jog_step = CheckedNumber(
-                jog,
-                what="Jog step [mm]",
-                lo=JOG_STEP_MM[0],
-                hi=JOG_STEP_MM[1],
-                notify=self._notify_client,
+            keys = "keys I/K forward/back, J/L left/right, U/O up/down (world axes)"
+            self.jog_step = self._number("Jog step [mm]", JOG_STEP_DEFAULT_MM, JOG_STEP_MM, keys)
+            turns = "Shift + I/K, J/L, U/O: turn the tool about world x, y, z"
+            self.jog_turn = self._number("Jog turn [deg]", 5, JOG_TURN_DEG, turns)
+            self.keys_md = gui.add_markdown(KEYS_MD)
+            self.gizmo_turns = gui.add_checkbox(
+                "Gizmo rings",
+                initial_value=False,
+                hint="show the gizmo's rotation rings (hidden: a drag only moves the tool)",
             )
             self.safety = gui.add_checkbox(
                 "Safety filter (CBF)",
@@ -121,7 +126,7 @@ class TeleopTab:
                         legend_html("turbo", 0.0, DEPTH_CLIP_M, "m", "Depth")
                     )
         self.gizmo = server.scene.add_transform_controls(
-            "/master_target", scale=0.25, line_width=3.0, depth_test=False
+            "/master_target", scale=0.25, line_width=3.0, depth_test=False, disable_rotations=True
         )
         # the target's orientation when the gizmo was last put back in world axes
         self._R_world_target_ref = np.eye(3)
@@ -130,6 +135,14 @@ class TeleopTab:
         self._jog_keys = {
             key: gui.add_command(label, hotkey=key)  # type: ignore[arg-type]
             for key, (_, _, label) in JOG_KEYS.items()
+        }
+        self._turn_keys = {
+            key: gui.add_command(
+                f"Turn about {'+' if sign > 0 else '-'}{'xyz'[axis]}",
+                hotkey=key,  # type: ignore[arg-type]
+                modifier="shift",
+            )
+            for key, (axis, sign, _) in JOG_KEYS.items()
         }
         self._legend_t = 0.0
         self._master_q = np.zeros(7)
@@ -170,8 +183,12 @@ class TeleopTab:
             # the gizmo is drawn in world axes: its rotation is a turn of the held orientation
             T_world = _T(self.gizmo.wxyz, self.gizmo.position)
             T_world[:3, :3] = T_world[:3, :3] @ self._R_world_target_ref
-            self.state.request_target(np.linalg.inv(T_WORLD_MASTER_BASE) @ T_world)
+            self.state.request_target(np.linalg.inv(T_WORLD_SLAVE_BASE) @ T_world)
 
+        def rings(e: Any) -> None:
+            self.gizmo.disable_rotations = not self.gizmo_turns.value
+
+        self._rings = Shared(self.gizmo_turns, self.control, rings)
         # only the client in control switches the filter; a watcher's click is put back
         self._safety = Shared(
             self.safety, self.control, lambda e: self.state.request_safety_filter(self.safety.value)
@@ -193,8 +210,18 @@ class TeleopTab:
 
             return on_key
 
+        def turn(axis: int, sign: float) -> Callable[[Any], None]:
+            def on_key(e: Any) -> None:
+                if allowed(e):
+                    w = np.zeros(3)
+                    w[axis] = sign * np.deg2rad(self.jog_turn.value)
+                    self.state.request_jog(np.zeros(3), w)  # about the tool's own point
+
+            return on_key
+
         for key, (axis, sign, _label) in JOG_KEYS.items():
             self._jog_keys[key].on_trigger(jog(axis, sign))
+            self._turn_keys[key].on_trigger(turn(axis, sign))
 
         def start(e: Any) -> None:
             if not allowed(e):
@@ -244,6 +271,13 @@ class TeleopTab:
             return clean_text(self.operator.value, what="operator name")[:64] or "browser"
         except StudioError:
             return "browser"
+
+    def _number(
+        self, label: str, initial: int, bounds: tuple[int, int], hint: str
+    ) -> CheckedNumber:
+        handle = self.server.gui.add_number(label, initial_value=initial, step=1, hint=hint)
+        lo, hi = bounds
+        return CheckedNumber(handle, what=label, lo=lo, hi=hi, notify=self._notify_client)
 
     def _notify_client(self, title: str, body: str, client_id: Any) -> None:
         self.state.notify(title, body, client_id=client_id)

@@ -235,11 +235,18 @@ def _replay_s_browser(app: Any) -> dict[str, float]:
     return out
 
 
+def launch(
+    pw: Any, profile: str, args: list[str] = ARGS, viewport: dict[str, int] = VIEWPORT
+) -> Any:
+    """Debian's Chromium, headless, through Playwright `pw`, with its profile in `profile`."""
+    return pw.chromium.launch_persistent_context(
+        profile, executable_path=CHROMIUM, headless=True, args=args, viewport=viewport
+    )
+
+
 def _open(pw: Any, profile: str, args: list[str], port: int, received: list[int]) -> Any:
     """A fresh Chromium with `args` on the studio's page, meshes uploaded and streaming."""
-    ctx = pw.chromium.launch_persistent_context(
-        profile, executable_path=CHROMIUM, headless=True, args=args, viewport=VIEWPORT
-    )
+    ctx = launch(pw, profile, args)
     page = ctx.new_page()
     page.set_default_timeout(120_000)
 

@@ -16,6 +16,7 @@ BENCHES: dict[str, str] = {
     "filter": "studio.bench.filter:bench_filter",
     "safety": "studio.eval.adversarial:bench_safety",
     "teleop": "studio.bench.teleop:bench_teleop",
+    "teleop-ui": "studio.bench.teleop_ui:bench_teleop_ui",
     "record": "studio.bench.record:bench_record",
     "policy": "studio.bench.policy:bench_policy",
     "studio": "studio.bench.studio:bench_studio",

@@ -13,7 +13,8 @@ import argparse
 import json
 from typing import Any
 
-from policy.config import PRESETS, VARIANTS, ModelConfig, TrainConfig, flag_fields
+from policy.config import PRESETS, VARIANTS, ModelConfig, TrainConfig
+from policy.flags import flag_fields
 
 # The config fields the command sets, each one `--field-name` (policy/config.py's `flag(...)`).
 SECTIONS = (("model", ModelConfig), ("train", TrainConfig))

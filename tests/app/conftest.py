@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studio.bench.studio import ARGS as CHROMIUM_ARGS  # one set of launch flags
-from studio.bench.studio import CHROMIUM
+from studio.bench.studio import CHROMIUM, launch  # one set of launch flags
 
 ARTIFACTS = Path(os.environ.get("STUDIO_TEST_ARTIFACTS", Path(__file__).parent / "artifacts"))
 
@@ -97,13 +96,7 @@ def browser() -> Iterator[object]:
         tempfile.TemporaryDirectory(prefix="chromium-profile-") as profile,
         sync_playwright() as pw,
     ):
-        context = pw.chromium.launch_persistent_context(
-            profile,
-            executable_path=CHROMIUM,
-            headless=True,
-            args=CHROMIUM_ARGS,
-            viewport={"width": 1400, "height": 1000},
-        )
+        context = launch(pw, profile, viewport={"width": 1400, "height": 1000})
         yield context
         context.close()
 

@@ -125,7 +125,7 @@ def drag_gizmo_x(page: object) -> None:
     a = pixels(page).astype(int)[:, :1000]
     red = (a[..., 0] > 200) & (a[..., 1] < 90) & (a[..., 2] < 130)
     ys, xs = np.nonzero(red)
-    assert len(xs) > 50, "the master's gizmo is not on screen"
+    assert len(xs) > 50, "the gizmo is not on screen"
     i = int(np.argmax(xs))
     x, y = float(xs[i]) - 3, float(ys[i])
     mouse = page.mouse  # type: ignore[attr-defined]
@@ -193,8 +193,9 @@ def test_a_recording_made_with_the_gizmo_lands_in_the_catalog_at_exact_rates(
 
 
 def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, data: Path) -> None:
-    """Keys only (U up, J left, 10 mm a press), checked on the recorded slave joints through
-    pinocchio's forward kinematics of the URDF, which shares nothing with the page."""
+    """Keys only (U up, J left, 10 mm a press; Shift+U turns 5 degrees about world +z), checked
+    on the recorded slave joints through pinocchio's forward kinematics of the URDF, which
+    shares nothing with the page."""
     import pinocchio as pin
 
     from policy.safety.panda import panda_urdf_path
@@ -203,7 +204,7 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
     wait_text(page, "REC")
     time.sleep(0.5)
-    for key in ("U", "U", "J", "J"):
+    for key in ("U", "U", "J", "J", "Shift+U", "Shift+U"):
         page.keyboard.press(key)  # type: ignore[attr-defined]
         time.sleep(0.3)
     time.sleep(2.5)  # the slave settles on the master's new target
@@ -214,14 +215,17 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     model = pin.buildModelFromUrdf(str(panda_urdf_path()))
     flange, fk = model.getFrameId("panda_link8"), model.createData()
 
-    def position(q: np.ndarray) -> np.ndarray:
+    def pose(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         full = np.zeros(model.nq)
         full[:7] = q
         pin.framesForwardKinematics(model, fk, full)
-        return fk.oMf[flange].translation.copy()
+        return fk.oMf[flange].translation.copy(), fk.oMf[flange].rotation.copy()
 
-    moved = position(states[-1].position) - position(states[0].position)
-    np.testing.assert_allclose(moved, [0.0, 0.02, 0.02], atol=0.005)
+    (p0, R0), (p1, R1) = pose(states[0].position), pose(states[-1].position)
+    # the turn is about the tool's point, which lies on the flange's axis: it moves no point
+    np.testing.assert_allclose(p1 - p0, [0.0, 0.02, 0.02], atol=0.005)
+    turn = pin.log3(R1 @ R0.T)  # world-frame rotation vector
+    np.testing.assert_allclose(turn, [0.0, 0.0, np.deg2rad(10.0)], atol=np.deg2rad(1.5))
 
 
 # A synthetic pad behind the browser's Gamepad API, in every frame of the page: the gamepad

@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-N_EPISODES = 40
+N_EPISODES = 20  # per case: the suite's longest fixture (collect reports the rate over more)
 CASES = [
     ("hot_cold", {"prompt": "Pick the hot water bottle"}),
     ("hot_cold", {"prompt": "Pick the cold water bottle"}),
@@ -41,7 +41,7 @@ def outcomes():
 
 
 @pytest.mark.parametrize("case", [f"{s}:{e['prompt']}" for s, e in CASES])
-def test_scripted_operator_succeeds_in_95_percent_of_40_seeded_episodes(outcomes, case):
+def test_scripted_operator_succeeds_in_95_percent_of_20_seeded_episodes(outcomes, case):
     successes = sum(ok for ok, _, _ in outcomes[case])
     assert successes >= 0.95 * N_EPISODES, f"{case}: {successes}/{N_EPISODES}"
 
