@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from policy.recipes import scenario_model
 from studio.errors import StudioError
 from studio.eval.protocol import CASES, HELD_OUT_SEED, LIGHTINGS, PAPER_CASES
 from studio.eval.sweep import PAPER_TRIALS, VARIANTS
@@ -31,33 +32,6 @@ log = logging.getLogger(__name__)
 
 # stage, done, total, detail
 Progress = Callable[[str, int, int, str], None]
-
-# Model fields a scenario's runs change from a keypoints-backbone preset (the cpu one). Fourier
-# features of the keypoint coordinates let the head read displacements of a few pixels (buried's
-# thermal bloom, Scenario III's box), and cross-view keypoints let hot/cold compare a bottle in RGB
-# with its heat at one cell; without them the measured runs did not read those views
-# (docs/experiments/2026-12-17-fourier-features.md).
-KEYPOINT_SCENARIO_MODEL: dict[str, dict[str, Any]] = {
-    "buried": {"keypoint_fourier": 6},
-    "mirror": {"keypoint_fourier": 6},
-    "hot_cold": {"keypoint_fourier": 6, "keypoint_cross_view": True},
-}
-
-
-def scenario_model(scenario: str, preset_name: str, variant: str = "rgbtd") -> dict[str, Any]:
-    """The model fields `safenight reproduce` sets for `scenario` on top of the preset's.
-
-    Cross-view keypoints mix the keypoints of several views; an rgb run has one view and trains
-    without them, as the measured rgb runs did.
-    """
-    from policy.config import PRESETS
-
-    if PRESETS[preset_name].model.backbone != "keypoints":
-        return {}
-    fields = dict(KEYPOINT_SCENARIO_MODEL.get(scenario, {}))
-    if variant == "rgb":
-        fields.pop("keypoint_cross_view", None)
-    return fields
 
 
 @dataclass(frozen=True)

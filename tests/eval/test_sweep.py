@@ -310,7 +310,7 @@ def test_reproduce_with_the_ambient_gain_records_it_and_its_runs_keep_it(tmp_pat
 
 def test_reproduce_trains_every_scenario_with_keypoint_fourier_features_on_the_cpu_preset():
     from policy.config import preset
-    from studio.eval.pipeline import scenario_model
+    from policy.recipes import scenario_model
 
     assert scenario_model("buried", "cpu") == scenario_model("mirror", "cpu")
     assert scenario_model("mirror", "cpu") == {"keypoint_fourier": 6}
