@@ -11,12 +11,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from policy.errors import PolicyError as PolicyError  # re-exported: used with the config
 from policy.flags import flag
-
-
-class PolicyError(ValueError):
-    """A bad input or checkpoint the user can fix; the message says what was wrong and what fits."""
-
 
 # View keys in token order; the token layout never changes between variants.
 RGB, THERMAL, DEPTH = "rgb", "thermal", "depth"
