@@ -198,7 +198,7 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     shares nothing with the page."""
     import pinocchio as pin
 
-    from policy.safety.panda import panda_urdf_path
+    from policy.safety.panda import end_effector, panda_urdf_path
 
     tab(page, "Teleop")
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
@@ -215,14 +215,17 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     model = pin.buildModelFromUrdf(str(panda_urdf_path()))
     flange, fk = model.getFrameId("panda_link8"), model.createData()
 
+    T_flange_tcp = end_effector("stick").T_flange_tcp  # the mirror bench's tool, from its spec
+
     def pose(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         full = np.zeros(model.nq)
         full[:7] = q
         pin.framesForwardKinematics(model, fk, full)
-        return fk.oMf[flange].translation.copy(), fk.oMf[flange].rotation.copy()
+        T = fk.oMf[flange].homogeneous @ T_flange_tcp
+        return T[:3, 3], T[:3, :3]
 
     (p0, R0), (p1, R1) = pose(states[0].position), pose(states[-1].position)
-    # the turn is about the tool's point, which lies on the flange's axis: it moves no point
+    # the turn is about the tool's own point: it moves the tool centre point nowhere
     np.testing.assert_allclose(p1 - p0, [0.0, 0.02, 0.02], atol=0.005)
     turn = pin.log3(R1 @ R0.T)  # world-frame rotation vector
     np.testing.assert_allclose(turn, [0.0, 0.0, np.deg2rad(10.0)], atol=np.deg2rad(1.5))
