@@ -29,6 +29,9 @@ def studio(workdir: Path) -> Iterator[Studio]:
 @pytest.fixture
 def page(browser: object, studio: Studio) -> Iterator[object]:
     pg = browser.new_page()  # type: ignore[attr-defined]
+    # short: the camera panes stay below the fold and do not stream (the person reads the
+    # status bar), which spares the machine the suite shares
+    pg.set_viewport_size({"width": 1400, "height": 700})
     pg.set_default_timeout(120_000)
     try:
         pg.goto(studio.url)

@@ -224,6 +224,9 @@ def _time_slider(page: Any) -> Any:
 def _slope(samples: list[list[float]], t0: float, t1: float) -> float:
     """Episode seconds per page second of the scrubber between page times t0 and t1."""
     pts = np.array([p for p in samples if t0 <= p[0] <= t1])
+    back = np.flatnonzero(np.diff(pts[:, 1]) < 0) if len(pts) else []
+    if len(back):  # playback loops at the episode's end: keep what came before
+        pts = pts[: back[0] + 1]
     assert len(pts) >= 3, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
     return float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
 
@@ -238,25 +241,32 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
     _review(page, str(tipped["id"]))
     slider = _time_slider(page)
     now = "() => performance.now() / 1000"
-    slider.focus()
-    page.keyboard.press("Home")  # from the start: 1x then 2x fit in the episode
-    _until(lambda: float(slider.get_attribute("aria-valuenow")) == 0, "Home")
+    play = page.get_by_role("checkbox", name="Play")
+
+    def window(seconds: float) -> tuple[float, float]:
+        """Play from the start for `seconds` of page time (each window from 0, so that a slow
+        page never reaches the episode's end and loops)."""
+        slider.focus()
+        page.keyboard.press("Home")
+        _until(lambda: float(slider.get_attribute("aria-valuenow")) == 0, "Home")
+        play.check()
+        _until(lambda: float(slider.get_attribute("aria-valuenow")) > 0, "play")
+        t0 = page.evaluate(now)
+        time.sleep(seconds)
+        t1 = page.evaluate(now)
+        _stop_playing(page)
+        return t0, t1
+
     try:
         page.evaluate(SCRUB_LOG, _time_id(page))
-        page.get_by_role("checkbox", name="Play").check()
-        _until(lambda: float(slider.get_attribute("aria-valuenow")) > 0, "play")
-        a0 = page.evaluate(now)
-        time.sleep(2.0)
-        a1 = page.evaluate(now)
+        a0, a1 = window(2.0)
         page.get_by_label("Speed").first.click()
         page.get_by_role("option", name="2x", exact=True).click()
-        b0 = page.evaluate(now) + 0.8  # a loaded page may show 1x picks a while after the switch
-        time.sleep(2.3)
-        b1 = page.evaluate(now)
+        b0, b1 = window(2.0)
         samples = page.evaluate("() => window.__scrub")
     finally:
         _stop_playing(page)
-    at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0, b1)
+    at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0 + 0.3, b1)
     # wide bounds: on a loaded machine the page sees the scrubber's values in bursts; a speed
     # left at 1x (ratio ~1) or played per tick (stalls) still fails
     assert 0.5 < at_1x < 1.6, at_1x

@@ -8,9 +8,9 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 
 N_EPISODES = 20  # per case: the suite's longest fixture (collect reports the rate over more)
+# hot_cold's prompt is drawn by the seed, so its 20 layouts take both bottles
 CASES = [
-    ("hot_cold", {"prompt": "Pick the hot water bottle"}),
-    ("hot_cold", {"prompt": "Pick the cold water bottle"}),
+    ("hot_cold", {}),
     ("buried", {"prompt": "Dig up the buried hot object"}),
     ("mirror", {"prompt": "Touch the box"}),
 ]
@@ -36,17 +36,17 @@ def outcomes():
         results = list(pool.map(_episode, jobs, chunksize=4))
     by_case: dict[str, list] = {}
     for (s, extra, _), r in zip(jobs, results, strict=True):
-        by_case.setdefault(f"{s}:{extra['prompt']}", []).append(r)
+        by_case.setdefault(f"{s}:{extra.get('prompt', 'drawn')}", []).append(r)
     return by_case
 
 
-@pytest.mark.parametrize("case", [f"{s}:{e['prompt']}" for s, e in CASES])
+@pytest.mark.parametrize("case", [f"{s}:{e.get('prompt', 'drawn')}" for s, e in CASES])
 def test_scripted_operator_succeeds_in_95_percent_of_20_seeded_episodes(outcomes, case):
     successes = sum(ok for ok, _, _ in outcomes[case])
     assert successes >= 0.95 * N_EPISODES, f"{case}: {successes}/{N_EPISODES}"
 
 
-@pytest.mark.parametrize("case", [f"{s}:{e['prompt']}" for s, e in CASES])
+@pytest.mark.parametrize("case", [f"{s}:{e.get('prompt', 'drawn')}" for s, e in CASES])
 def test_demonstrations_respect_the_modelled_constraints(outcomes, case):
     for _, h_min, contacts in outcomes[case]:
         assert contacts == ()  # no touch of the table, box walls or obstacles
