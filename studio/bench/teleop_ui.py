@@ -6,9 +6,9 @@ world the page shows, rebuilt here from the seed it typed and the variant the st
 names), through the scripted expert's waypoints (`studio.teleop.scripted`). It acts only
 through the browser's input path (Playwright key presses and form fields, no internal API):
 it types the seed and resets, sets the jog step, presses R to record, moves along one world
-axis at a time (up before across, across before down) with I/K, J/L, U/O at the jog step, paced
-by the simulated clock the status bar shows, presses G where the expert closes the gripper,
-and R again to stop and save. Success is the catalog's label of the saved episode, which the
+axis at a time (up before across, across before down) with I/K, J/L, U/O at the jog step, at
+a held key's repeat rate, presses G where the expert closes the gripper, and R again to stop
+and save. Success is the catalog's label of the saved episode, which the
 studio sets from the scenario's own predicate when recording stops.
 
 Figures per task (hot_cold, buried, mirror; 10 seeded layouts each, 3 with --quick): successes,
@@ -32,6 +32,7 @@ from typing import Any
 
 from studio.app.teleop_tab import JOG_KEYS
 from studio.errors import StudioError
+from studio.sim.scene import SEED_MAX
 
 TASKS = ("hot_cold", "buried", "mirror")
 SEEDS = tuple(range(1000, 1010))
@@ -110,9 +111,9 @@ class KeyboardPerson:
     def prepare(self) -> None:
         """Once per page: the jog step, and the page's "3D view: off" choice. In a browser
         without a GPU the page's main thread waits on every software-rendered 3D frame, so key
-        presses queue there and reach the server in bursts (measured here: about 2 s a press
-        while the arms move, and a burst of lift presses that threw the bottle); the panes
-        and the status bar, in frames of their own, keep showing the bench."""
+        presses queue there and reach the server in bursts (a burst of lift presses threw the
+        bottle); the panes and the status bar, in frames of their own, keep showing the
+        bench."""
         self.page.get_by_role("tab", name="Teleop").click()
         self.set_number("Jog step [mm]", STEP_MM)
         self.page.get_by_label("3D view").first.click()
@@ -130,7 +131,7 @@ class KeyboardPerson:
         the status bar names (scenario, variant, lighting, prompt)."""
         self.page.get_by_role("tab", name="Teleop").click()
         before = self.sim_time_s()
-        self.set_number("Seed", seed - 1)
+        self.set_number("Seed", (seed - 1) % (SEED_MAX + 1))  # Reset adds 1, wrapping
         self.page.get_by_role("button", name="Reset with a new seed").click()
         self._unfocus()
         deadline = time.monotonic() + self.timeout_s
