@@ -100,7 +100,11 @@ class FilterResult:
         }
 
 
-@dataclass(frozen=True)
+_NO_ROWS = np.zeros((0, N_JOINTS))  # shared empties: no allocation on the 1 kHz path
+_NO_LOWER = np.zeros(0)
+
+
+@dataclass(slots=True)  # built every step: a plain slotted record, no frozen-setattr cost
 class StepRecord:
     """What `SafetyFilter.step` decided, before it is summarised into a `FilterResult`: the
     joint steps (7,) [rad], the TCP Jacobian (6, 7), every pair's h (n,) [m], the rows (active
@@ -151,8 +155,8 @@ def summarize(
     """The `FilterResult` of step `s` begun at `t0` (perf_counter), for a robot with these
     (part names, primitive names); it intervened when dq moved off the nominal by > tol_rad."""
     parts_names, prim_names = names
-    A = np.zeros((0, N_JOINTS)) if s.A is None else s.A
-    lower = np.zeros(0) if s.lower is None else s.lower
+    A = _NO_ROWS if s.A is None else s.A
+    lower = _NO_LOWER if s.lower is None else s.lower
     ee, ee_nom, gap, h_min, parts, prims, h_act, binding = kernels.summary(
         s.J, s.dq, s.dq_nom, s.h, s.active, A, lower, len(prim_names), 1e-6
     )

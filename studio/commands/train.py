@@ -16,8 +16,8 @@ from typing import Any
 from policy.config import PRESETS, VARIANTS, ModelConfig, TrainConfig
 from policy.flags import flag_fields
 
-# The config fields the command sets, each one `--field-name` (policy/config.py's `flag(...)`).
-SECTIONS = (("model", ModelConfig), ("train", TrainConfig))
+# The config classes whose `flag(...)` fields the command sets, each one `--field-name`.
+SECTIONS = (ModelConfig, TrainConfig)
 
 
 def register(sub: Any) -> None:
@@ -27,7 +27,7 @@ def register(sub: Any) -> None:
     p.add_argument("--preset", default="cpu", choices=sorted(PRESETS), help="model size, schedule")
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (resumes)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
-    for _, cls in SECTIONS:
+    for cls in SECTIONS:
         for f in flag_fields(cls):
             name, what = "--" + f.name.replace("_", "-"), f"{f.help} (preset default)"
             if f.kind is bool:
