@@ -187,6 +187,7 @@ def world_of(seed: int, shown: dict[str, str]) -> Any:
 def episode(person: KeyboardPerson, data: Path, seed: int) -> dict[str, Any]:
     """One task done by keys on layout `seed` of the page's scenario; the saved episode's label."""
     from recorder import Dataset
+    from studio.teleop.scripted import expert_for
 
     shown = person.reset(seed)
     world = world_of(seed, shown)
@@ -199,8 +200,6 @@ def episode(person: KeyboardPerson, data: Path, seed: int) -> dict[str, Any]:
     with Dataset.open(data / "episodes") as ds:
         rows, _ = ds.episodes()
     newest = max(rows, key=lambda r: r.episode_id)
-    from studio.teleop.scripted import expert_for
-
     return {
         "seed": seed,
         "success": newest.label == "success",
