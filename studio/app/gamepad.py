@@ -1,4 +1,5 @@
-"""A gamepad (the browser's Gamepad API, "standard" mapping) as a 6-D input of the master.
+"""A gamepad or a 3D mouse (SpaceMouse), read through the browser's Gamepad API, as a 6-D
+input of the master.
 
 Each client's page gets a small frame (its own, at the top of the panel) that polls
 `navigator.getGamepads()` and, while a stick is off centre or a button changes, sends the
@@ -7,10 +8,20 @@ pad's state 20 times a second to the pane server (`GET /gamepad/<client>/input?a
 through the keyboard jog's path (`StudioState.request_jog`), so the 500 Hz master loop and the
 1 kHz slave see a gamepad exactly as they see keys.
 
-Mapping (world axes, as the keyboard jog: x forward over the table, y left, z up):
+Gamepad ("standard" mapping), in world axes as the keyboard jog (x forward over the table,
+y left, z up):
 - left stick: forward/back (x) and left/right (y); triggers: up (RT) and down (LT);
 - right stick: yaw (about z) and pitch (about y); bumpers: roll (about x);
-- A: gripper open/close; X: record / stop and save; B: stop and save; Y: discard.
+- A: gripper open/close; X: record / stop and save; B: stop and save; Y: discard;
+  Back: the clutch.
+
+SpaceMouse (3Dconnexion, any model Chromium lists as a pad: its six axes in the device's HID
+order, translation x, y, z then rotation about them, with x to the right, y toward the person,
+z down): the cap moves the tool as it is pushed, turned and tilted, for a person facing the
+robot along +x (cap pushed away: forward; right: -y; pulled up: up; the same rotation for the
+turns); left button: gripper, right button: record / stop and save. Read in the browser rather
+than by `pyspacemouse` on the server, so the device is on the operator's machine, not the
+studio's, and needs no driver there. Any other non-standard pad is listed and not used.
 """
 
 from __future__ import annotations
@@ -31,7 +42,12 @@ LINEAR_M_S = 0.15  # full deflection
 ANGULAR_RAD_S = 0.8
 MAX_DT_S = 0.1  # a late or first message moves as if this long had passed, not more
 MAX_AXES, MAX_BUTTONS = 16, 32
-A, B, X, Y, LB, RB, LT, RT = 0, 1, 2, 3, 4, 5, 6, 7
+A, B, X, Y, LB, RB, LT, RT, BACK = 0, 1, 2, 3, 4, 5, 6, 7, 8
+SM_LEFT, SM_RIGHT = 0, 1  # a SpaceMouse's two buttons
+KINDS = ("pad", "spacemouse")
+# the SpaceMouse's HID axes (x right, y toward the person, z down) in world axes, for a person
+# facing the robot along +x: a proper rotation, so it maps the turns as it maps the moves
+R_WORLD_HID = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 # The frame's document, from the pane server under the page's other host name (a process of its
 # own, as the panes: the page's own thread waits on every 3D frame drawn, and a timer in a frame
@@ -40,18 +56,23 @@ DOC = """<!doctype html><html><body style="margin:0;font:12px sans-serif;color:#
 <span id="s">Gamepad: none (press a button on it)</span><script>
 const s = document.getElementById("s");
 const input = location.pathname + "/input";
+const mouse3d = /3dconnexion|spacemouse|space ?navigator|vendor: (046d|256f)/i;
 let last = "", quietSent = true;
 function read() {{
   const pads = Array.from(navigator.getGamepads ? navigator.getGamepads() : []).filter(g => g);
   if (!pads.length) {{ s.textContent = "Gamepad: none (press a button on it)"; return; }}
   const g = pads[0];
-  s.textContent = "Gamepad: " + g.id.slice(0, 40);
+  const kind = g.mapping === "standard" ? "pad" : mouse3d.test(g.id) ? "spacemouse" : "";
+  const name = kind === "spacemouse" ? "SpaceMouse: " : "Gamepad: ";
+  s.textContent = name + g.id.slice(0, 40) + (kind ? "" : " (no standard mapping: not used)");
+  if (!kind) return;
   const a = g.axes.map(v => v.toFixed(3)), b = g.buttons.map(x => x.value.toFixed(3));
   const state = a.join(",") + ";" + b.join(",");
   const quiet = g.axes.every(v => Math.abs(v) < {deadzone}) && g.buttons.every(x => x.value < 0.05);
   if (quiet && quietSent && state === last) return;
   quietSent = quiet; last = state;
-  fetch(input + "?a=" + a.join(",") + "&b=" + b.join(","), {{cache: "no-store"}}).catch(() => {{}});
+  const query = "?k=" + kind + "&a=" + a.join(",") + "&b=" + b.join(",");
+  fetch(input + query, {{cache: "no-store"}}).catch(() => {{}});
 }}
 setInterval(read, 50);
 </script></body></html>"""
@@ -76,8 +97,14 @@ def _stick(v: float) -> float:
     return math.copysign((abs(v) - DEADZONE) / (1 - DEADZONE), v)
 
 
-def twist(axes: Sequence[float], buttons: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """(linear [m/s], angular [rad/s]) in world axes from a standard-mapping pad."""
+def twist(
+    axes: Sequence[float], buttons: Sequence[float], kind: str = "pad"
+) -> tuple[np.ndarray, np.ndarray]:
+    """(linear [m/s], angular [rad/s]) in world axes from a standard-mapping pad or (kind
+    "spacemouse") a SpaceMouse."""
+    if kind == "spacemouse":
+        hid = np.array([_stick(float(axes[i])) if i < len(axes) else 0.0 for i in range(6)])
+        return R_WORLD_HID @ hid[:3] * LINEAR_M_S, R_WORLD_HID @ hid[3:] * ANGULAR_RAD_S
     ax = [_stick(float(axes[i])) if i < len(axes) else 0.0 for i in range(4)]
     bt = [float(buttons[i]) if i < len(buttons) else 0.0 for i in range(8)]
     linear = np.array([-ax[1], -ax[0], bt[RT] - bt[LT]]) * LINEAR_M_S  # stick up: forward
@@ -85,8 +112,11 @@ def twist(axes: Sequence[float], buttons: Sequence[float]) -> tuple[np.ndarray, 
     return linear, angular
 
 
-def parse(query: dict[str, list[str]]) -> tuple[list[float], list[float]] | None:
-    """The pad's axes and buttons from the request's query, or None if malformed."""
+def parse(query: dict[str, list[str]]) -> tuple[list[float], list[float], str] | None:
+    """The pad's axes, buttons and kind from the request's query, or None if malformed."""
+    kind = query.get("k", ["pad"])[0]
+    if kind not in KINDS:
+        return None
     try:
         axes = [float(v) for v in query.get("a", [""])[0].split(",") if v]
         buttons = [float(v) for v in query.get("b", [""])[0].split(",") if v]
@@ -95,7 +125,7 @@ def parse(query: dict[str, list[str]]) -> tuple[list[float], list[float]] | None
     ok = len(axes) <= MAX_AXES and len(buttons) <= MAX_BUTTONS
     ok = ok and all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in axes)
     ok = ok and all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in buttons)
-    return (axes, buttons) if ok else None
+    return (axes, buttons, kind) if ok else None
 
 
 class GamepadInput:
@@ -107,7 +137,9 @@ class GamepadInput:
         self._lock = threading.Lock()
         self._last: dict[int, tuple[float, list[float]]] = {}
 
-    def __call__(self, client_id: int, axes: list[float], buttons: list[float]) -> None:
+    def __call__(
+        self, client_id: int, axes: list[float], buttons: list[float], kind: str = "pad"
+    ) -> None:
         now = time.monotonic()
         with self._lock:
             t_prev, before = self._last.get(client_id, (now, []))
@@ -115,13 +147,17 @@ class GamepadInput:
         if self.control.holder != client_id:
             return  # a watcher's pad does not drive
         dt = min(now - t_prev, MAX_DT_S)
-        linear, angular = twist(axes, buttons)
+        linear, angular = twist(axes, buttons, kind)
         if dt > 0 and (linear.any() or angular.any()):
             self.state.request_jog(linear * dt, angular * dt)
         pressed = {
             i for i, v in enumerate(buttons) if v > 0.5 and (i >= len(before) or before[i] <= 0.5)
         }
         status = self.state.get_status()
+        if kind == "spacemouse":  # two buttons: the gripper and record / stop
+            pressed = {role for b, role in ((SM_LEFT, A), (SM_RIGHT, X)) if b in pressed}
+        elif BACK in pressed:
+            self.state.toggle_clutch()
         if A in pressed:
             self.state.request_gripper(not status.gripper_closed)
         if X in pressed:

@@ -19,7 +19,7 @@ not read WebGL frames back.
 Protocol (GET only; nothing is read from the browser but the path and, for a gamepad, its
 query):
 - `/gamepad/<client>`: a page's gamepad frame, which sends its pad's state to
-  `/gamepad/<client>/input?a=<axes>&b=<buttons>` (`studio.app.gamepad`);
+  `/gamepad/<client>/input?k=<pad|spacemouse>&a=<axes>&b=<buttons>` (`studio.app.gamepad`);
 - `/pane/<key>`: the pane's document, one `<img>` and a script that reads the stream;
 - `/pane/<key>.stream`: one long response, a record per new picture: a 4-byte big-endian
   length, then that many bytes of JPEG; a zero length every `POLL_S` without a new picture (a
@@ -140,8 +140,8 @@ class PaneStream:
         self._streams = dict.fromkeys(keys, 0)  # open streams per pane
         self._unsent: dict[str, np.ndarray] = {}  # newest picture of a pane nobody watched
         self.bytes_served = 0  # JPEG bytes sent, for `bench studio`
-        # (client id, axes, buttons) of a page's gamepad (`studio.app.gamepad`); None: ignored
-        self.on_gamepad: Callable[[int, list[float], list[float]], None] | None = None
+        # (client id, axes, buttons, kind) of a page's gamepad (`studio.app.gamepad`); None: ignored
+        self.on_gamepad: Callable[[int, list[float], list[float], str], None] | None = None
         self._closed = False
         server = _Server6 if ":" in host else _Server  # "::1" is IPv6
         handler = _handler(self)

@@ -1,14 +1,14 @@
 """The physics thread: owns the `World` and its `TeleopSession`, steps 1 kHz paced to the wall.
 
 Between steps it applies what the page requested (a new world, a master target, joints, the
-gripper, Record / Stop / Discard). While the 3D view shows an episode or a replay
-(`StudioState.bench_hidden`) the bench holds: it applies requests but does not step, so the
-replay's rollouts and the review get the CPU (one core, and the GIL, are otherwise spent on a
-robot nobody sees); a recording in progress, or one asked for, keeps it running. An episode
-begins and ends on a 100 ms policy tick, so it holds whole periods of every stream (n 1 kHz
-commands = 2 n 500 Hz master readings). It holds `state.lock` while stepping, so the sensor
-thread's snapshots (taken under the same lock) always fall between two steps. It never renders,
-encodes or writes files.
+gripper, the clutch, Record / Stop / Discard, a replay taken over). While the 3D view shows an
+episode or a replay (`StudioState.bench_hidden`) the bench holds: it applies requests but does
+not step, so the replay's rollouts and the review get the CPU (one core, and the GIL, are
+otherwise spent on a robot nobody sees); a recording in progress, or one asked for, keeps it
+running. An episode begins and ends on a 100 ms policy tick, so it holds whole periods of every
+stream (n 1 kHz commands = 2 n 500 Hz master readings). It holds `state.lock` while stepping, so
+the sensor thread's snapshots (taken under the same lock) always fall between two steps. It
+never renders, encodes or writes files.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import cv2
 import numpy as np
 
 from policy.safety.filter import SafetyFilter
+from recorder.metadata import CORRECTION_OPERATOR
 from studio.app.recording import LiveRecording
-from studio.app.state import Requests, StudioState
+from studio.app.state import Requests, StudioState, Takeover
 from studio.errors import StudioError
 from studio.sim.clearance import Clearance
 from studio.sim.guard import scenario_filter
@@ -51,6 +52,8 @@ class PhysicsThread(threading.Thread):
         self._record_pending: str | None = None
         self._operator = "browser"
         self._filter_on = False  # kept across scenario changes
+        self._engaged = True  # the clutch: inputs move the master's target (kept across worlds)
+        self._meta: dict[str, str] = {}  # EpisodeMeta fields of the next recording (a correction)
         self._distance: tuple[int, SafetyFilter] | None = None  # (generation, its filter)
         self._clearance: tuple[int, Clearance] | None = None  # (generation, MuJoCo's contacts)
         self._rates = (time.perf_counter(), 0, 0)
@@ -58,6 +61,8 @@ class PhysicsThread(threading.Thread):
 
     # ---- requests ----------------------------------------------------------------------------
     def _apply(self, req: Requests) -> None:
+        if req.takeover is not None:
+            self._take_over(req.takeover)
         if req.world is not None:
             self.recording.end(keep=True, success=self.world.success())
             try:
@@ -73,6 +78,7 @@ class PhysicsThread(threading.Thread):
                 self.cameras = None
                 self.state.master_target_version += 1
         s = self.session
+        self._clutch(req)
         try:
             if req.joints_rad is not None:
                 s.master.set_joints(req.joints_rad)
@@ -99,6 +105,35 @@ class PhysicsThread(threading.Thread):
             s.set_filter(req.safety_filter)
         if req.record is not None:
             self._record_pending, self._operator = req.record, req.operator
+            self._meta = {}
+
+    def _take_over(self, t: Takeover) -> None:
+        """A replay's world onto the bench: the master placed at the slave's last set point (so
+        neither jumps), and a correction episode recorded from there until Stop."""
+        self.recording.end(keep=True, success=self.world.success())
+        self.session.sink = None
+        self.world, self.session = t.world, TeleopSession(t.world, start_q=t.start_q)
+        self.session.set_filter(self._filter_on)
+        self.generation += 1
+        self.cameras = None  # the sensor thread calibrates the new world's, then recording starts
+        self.state.master_target_version += 1
+        self._engaged = True
+        self._record_pending, self._operator = "start", CORRECTION_OPERATOR
+        self._meta = {"checkpoint": t.checkpoint, "corrects": t.corrects}
+
+    def _clutch(self, req: Requests) -> None:
+        """Apply a clutch change; while it is open, drop the requests that move the target."""
+        if req.clutch_engaged is not None and req.clutch_engaged != self._engaged:
+            self._engaged = req.clutch_engaged
+            if self._engaged:  # re-anchored where the master is: engaging never jumps
+                master = self.session.master
+                master.set_target(master.T_base_tcp(), None)
+            self.state.master_target_version += 1
+        moves = (req.T_base_target, req.jog_world_m, req.jog_rot_world_rad)
+        if not self._engaged and any(m is not None for m in moves):
+            req.T_base_target = req.jog_world_m = req.jog_rot_world_rad = None
+            self.state.notify("Clutch open", "the inputs do not move the arm: press C to engage")
+            self.state.master_target_version += 1  # the gizmo back on the held target
 
     def _record(self) -> None:
         what = self._record_pending
@@ -124,8 +159,9 @@ class PhysicsThread(threading.Thread):
         self._record_pending = None
         try:
             self.session.sink = rec.begin(
-                self.world, self.cameras, self.session.t_ns, operator=self._operator
+                self.world, self.cameras, self.session.t_ns, operator=self._operator, **self._meta
             )
+            self._meta = {}
         except Exception as exc:  # a recorder that cannot open a file must not kill physics
             log.exception("cannot start recording")
             self.state.notify("Recording not started", str(exc))
@@ -224,6 +260,7 @@ class PhysicsThread(threading.Thread):
             touching=self._touching(),
             generation=self.generation,
             held=held,
+            clutch_engaged=self._engaged,
         )
 
     def _nearest_obstacle(self) -> tuple[float, str]:

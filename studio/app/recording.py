@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -92,11 +93,18 @@ class LiveRecording:
         return self.sink is not None or (self._saver is not None and self._saver.is_alive())
 
     def begin(
-        self, world: World, cameras: Mapping[str, CameraModel], t0_ns: int, *, operator: str
+        self,
+        world: World,
+        cameras: Mapping[str, CameraModel],
+        t0_ns: int,
+        *,
+        operator: str,
+        **meta: str,
     ) -> OffsetSink:
-        """(physics thread) open an episode at session time t0_ns; returns the session sink."""
+        """(physics thread) open an episode at session time t0_ns; returns the session sink.
+        `meta`: EpisodeMeta fields to set (a correction's checkpoint and corrects)."""
         with self.lock:
-            self.recorder.begin_episode(episode_meta(world, operator=operator))
+            self.recorder.begin_episode(replace(episode_meta(world, operator=operator), **meta))
             sink = OffsetSink(self.recorder, t0_ns)
             offer_episode_start(self.recorder, world, cameras)
             self.sink = sink

@@ -7,6 +7,14 @@ spheres coloured by h, the binding constraints lit up; under the scrubber, an in
 timeline (||dq_safe - dq_nominal|| per tick). Rollouts are recorded to DATA/replays with the
 `/safety/filter` topic (the Dataset tab's "replays" folder, and Foxglove).
 
+*Take over* (per side, while it runs or once it has ended, until the next run; HG-DAgger's
+takeover): the replay stops there, that rollout's world goes onto the live bench as it is
+(objects where the policy left them), the
+master placed at the slave's last set point so neither jumps, and the bench records a
+correction episode (operator `correction`, the checkpoint and `corrects` in its metadata) in
+DATA/episodes until *Stop and save*; drive it with any Teleop input. `safenight train
+--correction-weight` weights such episodes.
+
 The policy runs on `TORCH_THREADS` torch threads. With a page open on the same two cores
 (Chromium drawing the 3D view in software), torch's default two-thread pool spent its time
 waiting for a core it did not get: a side-by-side mirror replay took 64.2 s at two threads and
@@ -33,7 +41,7 @@ from studio.app.jobs import Worker
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import DataDir
 from studio.app.replay_view import ReplaySide
-from studio.app.state import StudioState
+from studio.app.state import StudioState, Takeover
 from studio.app.training import finished_runs
 from studio.sim.scenarios import REGISTRY
 from studio.sim.scene import LIGHTINGS, SEED_MAX, WorldConfig
@@ -57,6 +65,11 @@ class ReplayTab:
         self.server, self.state, self.control, self.data = server, state, control, data
         self.stream = panes
         self.on_view: Callable[[], None] = lambda: None
+        self.on_takeover: Callable[[], None] = lambda: None  # the bench back in the 3D view
+        self._takeover: str | None = None  # the side the operator asked to take over
+        # the last replay's rollouts, each side's (run name, conditions, rollout): an ended one
+        # can still be taken over, from where the policy left it
+        self._ended: dict[str, tuple[str, WorldConfig, Any]] = {}
         self.worker = Worker("replay", state)
         self.sides: dict[str, ReplaySide] = {}
         self.torch_threads = TORCH_THREADS
@@ -66,10 +79,18 @@ class ReplayTab:
         gui = server.gui
         self.ckpt: dict[str, Any] = {}
         self.filter_on: dict[str, Any] = {}
+        self.take: dict[str, Any] = {}
         for side in ("A", "B"):
             with gui.add_folder(f"Rollout {side}"):
                 self.ckpt[side] = gui.add_dropdown("Checkpoint", (NONE,))
                 self.filter_on[side] = gui.add_checkbox("Safety filter", initial_value=side == "A")
+                self.take[side] = gui.add_button(
+                    f"Take over {side}",
+                    disabled=True,
+                    icon=viser.Icon.HAND_STOP,
+                    hint="stop the replay here and drive this rollout's arm yourself, recorded "
+                    "as a correction episode until Stop and save",
+                )
         with gui.add_folder("Conditions"):
             self.scenario = gui.add_dropdown("Scenario", sorted(REGISTRY), initial_value="mirror")
             self.variant = gui.add_dropdown("Variant", REGISTRY["mirror"].variants)
@@ -127,6 +148,8 @@ class ReplayTab:
             )
             filters = {s: bool(self.filter_on[s].value) for s in runs}
             self._cancel.clear()
+            self._takeover = None
+            self._ended.clear()
             self.run_btn.disabled, self.stop_btn.disabled = True, False
             self.worker.submit(
                 "Replay", lambda: self._run(cfg, runs, filters), client_id=e.client_id
@@ -137,6 +160,24 @@ class ReplayTab:
         def _(e: Any) -> None:
             if self.control.allowed(e):
                 self._cancel.set()
+
+        def take_over(side: str) -> Callable[[Any], None]:
+            def on_click(e: Any) -> None:
+                if not self.control.allowed(e):
+                    return
+                ended = self._ended.pop(side, None)
+                if ended is not None:  # the replay is over: from where its policy left it
+                    self._ended.clear()  # the bench takes one world; the others' are stale
+                    self._disable_takeover()
+                    self.worker.submit("Take over", lambda: self._hand_over(side, *ended))
+                else:
+                    self._takeover = side
+                    self._cancel.set()
+
+            return on_click
+
+        for side in "AB":
+            self.take[side].on_click(take_over(side))
 
         @self.time.on_update
         @from_client
@@ -207,6 +248,9 @@ class ReplayTab:
                     self._pane(s, tick)
                 self._progress = (max(r.step_index for r in rollouts.values()), int(limit * 1000))
                 self._plot()
+                for s in rollouts:
+                    if self.take[s].disabled:  # sent once
+                        self.take[s].disabled = False
             outcomes = {}
             for s, r in rollouts.items():
                 summary = recorders[s].save_episode()
@@ -220,6 +264,11 @@ class ReplayTab:
                 f"h_min {o.h_min_m * 100:.1f} cm (model), {o.episode_id}"
                 for s, o in outcomes.items()
             ) + ("  \n*stopped early*" if self._cancel.is_set() else "")
+            taken = self._takeover if self._takeover in rollouts else None
+            if taken is not None:
+                self._hand_over(taken, runs[taken], cfg, rollouts[taken])
+            else:
+                self._ended = {s: (runs[s], cfg, r) for s, r in rollouts.items()}
             self.time.max = max(0.1, round(max(o.duration_s for o in outcomes.values()), 1))
             set_value(self.time, self.time.max)
             self.state.dataset_changed.set()
@@ -230,6 +279,33 @@ class ReplayTab:
             for rec in recorders.values():
                 rec.finalize()
             self.run_btn.disabled, self.stop_btn.disabled = False, True
+            if not self._ended:
+                self._disable_takeover()
+
+    def _disable_takeover(self) -> None:
+        for button in self.take.values():
+            button.disabled = True
+
+    def _hand_over(self, side: str, name: str, cfg: WorldConfig, rollout: Any) -> None:
+        """Rollout `side`'s world onto the live bench, recorded as a correction from here."""
+        t_s = rollout.step_index * 1e-3
+        start_q = rollout.q_command if rollout.q_command is not None else rollout.world.slave_q()
+        checkpoint = str(Path("runs") / name)
+        self.state.request_takeover(
+            Takeover(
+                world=rollout.world,
+                start_q=start_q,
+                checkpoint=checkpoint,
+                corrects=f"{checkpoint} seed {cfg.seed} at {t_s:.1f} s (taken over by hand)",
+            )
+        )
+        self.info.content += f"  \n**Taken over** at {t_s:.1f} s: drive it, then *Stop and save*"
+        self.on_takeover()
+        self.state.notify(
+            "Taken over",
+            f"rollout {side} at {t_s:.1f} s is on the live bench, recording a correction",
+            color="green",
+        )
 
     def _pane(self, side: str, tick: Any) -> None:
         if tick.rgb is not None and tick.thermal is not None:

@@ -114,6 +114,7 @@ class StudioServer:
         )
         self.dataset.on_view = lambda: self._set_view("episode")
         self.replay.on_view = lambda: self._set_view("replay")
+        self.replay.on_takeover = lambda: self._set_view("live")
         self.train.on_finished = self.replay.refresh_runs
         self._wire()
 
@@ -194,6 +195,8 @@ class StudioServer:
         guard = (
             f" · filter on: {s.filter_interventions} readings changed" if s.safety_filter else ""
         )
+        if not s.clutch_engaged:
+            guard += " · **clutch open** (C engages)"
         if s.nearest_pair:
             guard += f" · nearest obstacle {s.nearest_obstacle_m * 100:.1f} cm ({s.nearest_pair})"
         return (

@@ -11,6 +11,7 @@ from __future__ import annotations
 import queue
 import threading
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -27,17 +28,30 @@ class Notice:
     color: str = "red"
 
 
+@dataclass(frozen=True)
+class Takeover:
+    """A policy rollout handed to the operator (the Replay tab's Take over): its world as it is
+    now, the slave's last set point, and what the correction episode says it corrects."""
+
+    world: Any  # studio.sim.scene.World, stepped by the physics thread from now on
+    start_q: np.ndarray  # (7,) [rad]
+    checkpoint: str
+    corrects: str
+
+
 @dataclass
 class Requests:
     """Changes asked for by the controlling client since the physics thread last looked."""
 
     world: WorldConfig | None = None
+    takeover: Takeover | None = None  # a replay's world onto the bench, recorded as a correction
     T_base_target: np.ndarray | None = None  # master TCP target, master base frame (4, 4) [m]
     joints_rad: np.ndarray | None = None  # (7,) master joints set directly
     jog_world_m: np.ndarray | None = None  # (3,) keyboard jog of the master target, world [m]
     jog_rot_world_rad: np.ndarray | None = None  # (3,) its rotation, axis-angle, world axes
     gripper_closed: bool | None = None
     safety_filter: bool | None = None  # the CBF-QP filter between master and slave on / off
+    clutch_engaged: bool | None = None  # False: the inputs let go of the master's target
     record: str | None = None  # "start", "stop" or "discard"
     operator: str = "browser"
 
@@ -67,6 +81,7 @@ class Status:
     touching: str = ""  # "slave geom / what it touches", MuJoCo's contacts now
     generation: int = 0
     held: bool = False  # the bench holds its clock while the 3D view shows something else
+    clutch_engaged: bool = True  # the jog keys, pads and gizmo move the master's target
 
 
 @dataclass
@@ -87,6 +102,10 @@ class StudioState:
     def request_world(self, config: WorldConfig) -> None:
         with self.lock:
             self.requests.world = config
+
+    def request_takeover(self, takeover: Takeover) -> None:
+        with self.lock:
+            self.requests.takeover = takeover
 
     def request_target(self, T_base_target: np.ndarray) -> None:
         with self.lock:
@@ -116,6 +135,17 @@ class StudioState:
     def request_safety_filter(self, on: bool) -> None:
         with self.lock:
             self.requests.safety_filter = bool(on)
+
+    def request_clutch(self, engaged: bool) -> None:
+        with self.lock:
+            self.requests.clutch_engaged = bool(engaged)
+
+    def toggle_clutch(self) -> None:
+        """Open an engaged clutch or engage an open one (a pending change counts)."""
+        with self.lock:
+            r = self.requests
+            now = self.status.clutch_engaged if r.clutch_engaged is None else r.clutch_engaged
+            r.clutch_engaged = not now
 
     def request_record(self, what: str, *, operator: str = "browser") -> None:
         if what not in ("start", "stop", "discard"):

@@ -1,7 +1,6 @@
-"""The Teleop tab: scenario pickers, a gizmo on the slave's target (world axes), keyboard jog
-(I/K, J/L, U/O in world axes; with Shift, a turn about that axis) and joint sliders, the
-gripper, Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with
-legends.
+"""The Teleop tab: scenario pickers, a gizmo on the slave's target (world axes), the keyboard
+jog (`keyboard`: world axes, turns, jog steps, the clutch) and joint sliders, the gripper,
+Record / Stop / Discard (keys R and G), and the live RGB / thermal / depth panes with legends.
 
 The panes are frames fed by `pane_stream.PaneStream`, outside viser's message queue (that
 module says why); the legends are viser HTML elements, refreshed every `LEGEND_EVERY_S`.
@@ -12,7 +11,6 @@ Callbacks only change requested state (`StudioState.request_*`); the physics thr
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -22,6 +20,7 @@ import viser.transforms as vtf
 from studio.app.assets import legend_html
 from studio.app.control import Control, Shared, set_value
 from studio.app.fields import CheckedNumber
+from studio.app.keyboard import KEYS_MD, KeyboardJog
 from studio.app.pane_stream import PaneStream
 from studio.app.paths import clean_text
 from studio.app.state import StudioState
@@ -32,23 +31,9 @@ from studio.sim.scene import LIGHTINGS, SEED_MAX, World, WorldConfig
 from studio.sim.sensors import DEPTH_CLIP_M, CameraModel
 
 DRAWN = "(drawn by seed)"
-# keyboard jog of the master's target in world axes (x forward over the table, y left, z up):
-# key -> (axis, sign, label); I/K, J/L, U/O as a jog pad, clear of viser's own camera keys
-JOG_KEYS: dict[str, tuple[int, float, str]] = {
-    "I": (0, +1.0, "Jog forward (+x)"),
-    "K": (0, -1.0, "Jog back (-x)"),
-    "J": (1, +1.0, "Jog left (+y)"),
-    "L": (1, -1.0, "Jog right (-y)"),
-    "U": (2, +1.0, "Jog up (+z)"),
-    "O": (2, -1.0, "Jog down (-z)"),
-}
 JOG_STEP_MM = (1, 50)  # accepted jog steps [mm]
 JOG_STEP_DEFAULT_MM = 10
 JOG_TURN_DEG = (1, 45)  # accepted turns per Shift+key [deg]
-KEYS_MD = (
-    "Keys (world axes): **I/K** forward/back, **J/L** left/right, **U/O** up/down; "
-    "**Shift** + the same key turns the tool about that axis; **G** gripper, **R** record / stop"
-)
 LEGEND_EVERY_S = 0.5
 PANES = (("rgb", "RGB"), ("thermal", "Thermal (Iron)"), ("depth", "Depth (Turbo, 0-5 m)"))
 # The gizmo sits on the slave's target ghost: the master's target in its base frame is the
@@ -92,11 +77,18 @@ class TeleopTab:
             self.record = gui.add_button("Record (R)", color="red", icon=viser.Icon.PLAYER_RECORD)
             self.stop = gui.add_button("Stop and save", icon=viser.Icon.PLAYER_STOP)
             self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH)
-            keys = "keys I/K forward/back, J/L left/right, U/O up/down (world axes)"
+            keys = (
+                "keys I/K forward/back, J/L left/right, U/O up/down (world axes); keys 1-5 set it"
+            )
             self.jog_step = self._number("Jog step [mm]", JOG_STEP_DEFAULT_MM, JOG_STEP_MM, keys)
             turns = "Shift + I/K, J/L, U/O: turn the tool about world x, y, z"
             self.jog_turn = self._number("Jog turn [deg]", 5, JOG_TURN_DEG, turns)
             self.keys_md = gui.add_markdown(KEYS_MD)
+            self.clutch = gui.add_button(
+                "Clutch: engaged (C)",
+                hint="open, no input moves the arm; engaged again, the target starts where the "
+                "master is",
+            )
             self.gizmo_turns = gui.add_checkbox(
                 "Gizmo rings",
                 initial_value=False,
@@ -132,18 +124,7 @@ class TeleopTab:
         self._R_world_target_ref = np.eye(3)
         self._record_key = gui.add_command("Record / stop", hotkey="R")
         self._gripper_key = gui.add_command("Toggle the gripper", hotkey="G")
-        self._jog_keys = {
-            key: gui.add_command(label, hotkey=key)  # type: ignore[arg-type]
-            for key, (_, _, label) in JOG_KEYS.items()
-        }
-        self._turn_keys = {
-            key: gui.add_command(
-                f"Turn about {'+' if sign > 0 else '-'}{'xyz'[axis]}",
-                hotkey=key,  # type: ignore[arg-type]
-                modifier="shift",
-            )
-            for key, (axis, sign, _) in JOG_KEYS.items()
-        }
+        self.keys = KeyboardJog(server, state, control, self.jog_step, self.jog_turn)
         self._legend_t = 0.0
         self._master_q = np.zeros(7)
         self._master_qadr: np.ndarray | None = None
@@ -201,27 +182,7 @@ class TeleopTab:
         self.gripper.on_click(toggle_gripper)
         self._gripper_key.on_trigger(toggle_gripper)
 
-        def jog(axis: int, sign: float) -> Callable[[Any], None]:
-            def on_key(e: Any) -> None:
-                if allowed(e):
-                    delta = np.zeros(3)
-                    delta[axis] = sign * self.jog_step.value * 1e-3
-                    self.state.request_jog(delta)
-
-            return on_key
-
-        def turn(axis: int, sign: float) -> Callable[[Any], None]:
-            def on_key(e: Any) -> None:
-                if allowed(e):
-                    w = np.zeros(3)
-                    w[axis] = sign * np.deg2rad(self.jog_turn.value)
-                    self.state.request_jog(np.zeros(3), w)  # about the tool's own point
-
-            return on_key
-
-        for key, (axis, sign, _label) in JOG_KEYS.items():
-            self._jog_keys[key].on_trigger(jog(axis, sign))
-            self._turn_keys[key].on_trigger(turn(axis, sign))
+        self.clutch.on_click(self.keys.toggle_clutch)
 
         def start(e: Any) -> None:
             if not allowed(e):
@@ -325,6 +286,7 @@ class TeleopTab:
             self.legends["thermal"].content = legend_html("iron", lo, hi, "°C", "LWIR")
             st = self.state.get_status()
             self.gripper.label = "Open gripper (G)" if st.gripper_closed else "Close gripper (G)"
+            self.clutch.label = f"Clutch: {'engaged' if st.clutch_engaged else 'open'} (C)"
             self.record.disabled = st.recording in ("recording", "waiting")
             self.stop.disabled = self.discard.disabled = st.recording != "recording"
         if self._master_qadr is not None:

@@ -5,15 +5,18 @@ The person plans as a person plans from looking: from the scenario's object pose
 world the page shows, rebuilt here from the seed it typed and the variant the status bar
 names), through the scripted expert's waypoints (`studio.teleop.scripted`). It acts only
 through the browser's input path (Playwright key presses and form fields, no internal API):
-it types the seed and resets, sets the jog step, presses R to record, moves along one world
-axis at a time (up before across, across before down) with I/K, J/L, U/O at the jog step, at
-a held key's repeat rate, presses G where the expert closes the gripper, and R again to stop
-and save. Success is the catalog's label of the saved episode, which the
+it types the seed and resets, presses R to record, moves along one world axis at a time (up
+before across, across before down) with I/K, J/L, U/O at a held key's repeat rate (in
+simulated time, by the real-time factor the status bar shows), coarse steps first and fine
+ones to finish (number keys 1-5 pick the step), slower low over the table and in the litter,
+presses G where the expert closes the gripper, watches the last move settle, and presses R
+again to stop and save. Success is the catalog's label of the saved episode, which the
 studio sets from the scenario's own predicate when recording stops.
 
 Figures per task (hot_cold, buried, mirror; 10 seeded layouts each, 3 with --quick): successes,
-the median wall time and simulated time of an episode, and the scripted expert's episode length
-on the same layouts. Targets (issue 26): >= 9/10 per task, median time <= 2x the expert's.
+the median length of the saved episode (simulated time, as the expert's), the wall time and
+simulated time from Record to saved, and the scripted expert's episode length on the same
+layouts. Targets (issue 26): >= 9/10 per task, median episode <= 2x the expert's.
 """
 
 from __future__ import annotations
@@ -30,17 +33,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from studio.app.teleop_tab import JOG_KEYS
+import numpy as np
+
+from studio.app.keyboard import JOG_KEYS, JOG_STEPS_MM
 from studio.errors import StudioError
 from studio.sim.scene import SEED_MAX
 
 TASKS = ("hot_cold", "buried", "mirror")
 SEEDS = tuple(range(1000, 1010))
-STEP_MM = 5  # the jog step the person sets once
-PRESS_S = 0.08  # wall seconds between two presses of a held key (a keyboard's repeat rate)
-SIM_WAIT_RTF = 0.6  # the real-time factor the person's waits assume (slower: the arm lags)
-SETTLE_S = 0.6  # simulated seconds the person waits after each waypoint
-GRIP_S = 1.0  # ... and after pressing G
+COARSE_MM = 20  # the largest step the person jogs with (50 mm jumps throw what they touch)
+# the largest step below a height of the tool [mm, the slave's base frame], as a person slows
+# down near the table, and more in the litter (a fast plunge pushes the buried target away)
+CAREFUL: tuple[tuple[int, int], ...] = ((100, 10), (60, 5))
+PRESS_S = 0.05  # simulated seconds between two presses of a held key (a keyboard's repeat)
+SETTLE_S = 0.5  # simulated seconds the person waits after each waypoint
+GRIP_S = 0.8  # ... and after pressing G
+RTF = re.compile(r"RTF\s+([0-9.]+)")
 STATUS = re.compile(
     r"\*?\*?(?P<scenario>\w+)\*?\*? / (?P<variant>\w+) / (?P<lighting>\w+) — (?P<prompt>[^·\n]+?) ·"
 )
@@ -48,28 +56,63 @@ STATUS = re.compile(
 
 @dataclass(frozen=True)
 class Move:
-    key: str  # a jog key (I/K, J/L, U/O) pressed `presses` times, or G once
+    key: str  # a jog key (I/K, J/L, U/O) or a step key (1-5) pressed `presses` times, or G
     presses: int
     settle_s: float  # simulated seconds to wait afterwards
 
 
-def key_plan(world: Any, step_m: float = STEP_MM * 1e-3) -> list[Move]:
-    """The keys that take the slave through the scripted expert's waypoints for `world`."""
+def steps_for(distance_mm: int, coarse_mm: int = COARSE_MM) -> list[tuple[int, int]]:
+    """(step [mm], presses) covering `distance_mm` (> 0), coarse steps first."""
+    out = []
+    for step in sorted((mm for mm in JOG_STEPS_MM.values() if mm <= coarse_mm), reverse=True):
+        n, distance_mm = divmod(distance_mm, step)
+        if n:
+            out.append((step, n))
+    return out
+
+
+def cap_at(z_mm: int, coarse_mm: int = COARSE_MM) -> int:
+    """The largest step the person uses with the tool at height `z_mm`."""
+    return min([coarse_mm, *(mm for below, mm in CAREFUL if z_mm < below)])
+
+
+def _segments(a: int, b: int, axis: int, z_mm: int, coarse_mm: int) -> list[tuple[int, int, int]]:
+    """The move from a to b [mm] along `axis` as (from, to, largest step) pieces: a vertical
+    one is cut at each `CAREFUL` height, each piece at the step of its lower end; a horizontal
+    one, at the step of the tool's height."""
+    if a == b:
+        return []
+    if axis != 2:
+        return [(a, b, cap_at(z_mm, coarse_mm))]
+    cuts = sorted((h for h, _ in CAREFUL if min(a, b) < h < max(a, b)), reverse=b < a)
+    points = [a, *cuts, b]
+    return [(p, q, cap_at(min(p, q), coarse_mm)) for p, q in zip(points, points[1:], strict=False)]
+
+
+def key_plan(world: Any, coarse_mm: int = COARSE_MM) -> list[Move]:
+    """The keys that take the slave through the scripted expert's waypoints for `world`, to the
+    millimetre (the finest step), slower low over the table (`CAREFUL`) and while the gripper
+    holds something."""
     from studio.teleop.scripted import expert_for
 
     key_of = {(axis, sign > 0): key for key, (axis, sign, _) in JOG_KEYS.items()}
+    step_key = {mm: key for key, mm in JOG_STEPS_MM.items()}
     start = world.T_base_slave_tcp()
-    at = start[:3, 3].copy()  # where the keys have put the target
-    closed, moves = False, list[Move]()
+    at_mm = np.round(start[:3, 3] * 1e3).astype(int)  # where the keys have put the target
+    closed, step, moves = False, 0, list[Move]()
     for wp in expert_for(world).plan(start):
-        goal = wp.T_base_tcp[:3, 3]
-        order = (2, 0, 1) if goal[2] > at[2] else (0, 1, 2)  # up first, down last
+        goal_mm = np.round(wp.T_base_tcp[:3, 3] * 1e3).astype(int)
+        order = (2, 0, 1) if goal_mm[2] > at_mm[2] else (0, 1, 2)  # up first, down last
         before = len(moves)
         for axis in order:
-            n = int(round((goal[axis] - at[axis]) / step_m))
-            if n:
-                moves.append(Move(key_of[(axis, n > 0)], abs(n), 0.0))
-                at[axis] += n * step_m
+            pieces = _segments(int(at_mm[axis]), int(goal_mm[axis]), axis, at_mm[2], coarse_mm)
+            for a, b, cap in pieces:
+                for mm, n in steps_for(abs(b - a), min(cap, CAREFUL[0][1]) if closed else cap):
+                    if mm != step:
+                        moves.append(Move(step_key[mm], 1, 0.0))
+                        step = mm
+                    moves.append(Move(key_of[(axis, b > a)], n, 0.0))
+            at_mm[axis] = goal_mm[axis]
         if len(moves) > before:  # arrived: let the slave settle there
             last = moves[-1]
             moves[-1] = Move(last.key, last.presses, SETTLE_S + wp.hold_s)
@@ -84,6 +127,14 @@ class KeyboardPerson:
 
     def __init__(self, page: Any, *, timeout_s: float = 120.0) -> None:
         self.page, self.timeout_s = page, timeout_s
+        self.rtf = 1.0  # the bench's real-time factor, as the status bar gives it
+
+    def read_rtf(self) -> float:
+        """The status bar's real-time factor: a person sees the bench run slow and slows down
+        with it, so the person's pace in simulated time does not depend on the machine."""
+        m = RTF.search(self.status())
+        self.rtf = min(max(float(m.group(1)) if m else 1.0, 0.1), 1.0)
+        return self.rtf
 
     def status(self) -> str:
         return str(self.page.get_by_text("sim t").first.text_content())
@@ -109,13 +160,12 @@ class KeyboardPerson:
         self.page.evaluate("() => document.activeElement && document.activeElement.blur()")
 
     def prepare(self) -> None:
-        """Once per page: the jog step, and the page's "3D view: off" choice. In a browser
+        """Once per page: the page's "3D view: off" choice. In a browser
         without a GPU the page's main thread waits on every software-rendered 3D frame, so key
         presses queue there and reach the server in bursts (a burst of lift presses threw the
         bottle); the panes and the status bar, in frames of their own, keep showing the
         bench."""
         self.page.get_by_role("tab", name="Teleop").click()
-        self.set_number("Jog step [mm]", STEP_MM)
         self.page.get_by_label("3D view").first.click()
         self.page.get_by_role("option", name="off", exact=True).click()
         self._unfocus()
@@ -140,23 +190,34 @@ class KeyboardPerson:
                 raise StudioError("the page's world was not rebuilt after Reset")
             time.sleep(0.1)
         self.wait_sim(1.0)  # objects settle, cameras calibrated
+        self.read_rtf()
         m = STATUS.search(self.status().replace("*", ""))
         if m is None:
             raise StudioError(f"cannot read the task from the status bar: {self.status()!r}")
         return {k: v.strip() for k, v in m.groupdict().items()}
 
-    def press(self, m: Move) -> None:
-        """Move `m`'s presses at a key's repeat rate, then its settling time (wall seconds
-        at SIM_WAIT_RTF: the status bar's clock, refreshed about once a second, is too coarse
-        to wait on, and a grasp held longer than it needs slips)."""
+    def press(self, m: Move, *, settle: bool = True) -> None:
+        """Move `m`'s presses at a key's repeat rate, then its settling time, both simulated
+        seconds turned into wall seconds by the real-time factor the status bar gives now (its
+        clock, refreshed a few times a second, is too coarse to pace presses by, and a grasp
+        held longer than it needs slips)."""
+        self.read_rtf()  # the bench slows while the page and the arm move: so does the person
         for _ in range(m.presses):
-            self.page.keyboard.press(m.key)
-            time.sleep(PRESS_S)
-        time.sleep(m.settle_s / SIM_WAIT_RTF)
+            t0 = time.monotonic()
+            self.page.keyboard.press(m.key)  # returns once the page has taken the key
+            if m.key not in JOG_STEPS_MM:  # a step key is pressed once, then the jog key
+                time.sleep(max(0.0, PRESS_S / self.rtf - (time.monotonic() - t0)))
+        if settle:
+            time.sleep(m.settle_s / self.rtf)
 
     def run(self, moves: list[Move]) -> None:
-        for m in moves:
+        """The moves; the last one's settling on the bench's clock, as a person watches the
+        task finish before stopping (it decides the episode's label)."""
+        for m in moves[:-1]:
             self.press(m)
+        if moves:
+            self.press(moves[-1], settle=False)
+            self.wait_sim(moves[-1].settle_s)
 
     def record(self) -> None:
         self._unfocus()
@@ -207,7 +268,8 @@ def episode(person: KeyboardPerson, data: Path, seed: int) -> dict[str, Any]:
         "sim_s": sim,
         "episode_s": newest.duration_s,
         "expert_s": expert_for(world).duration_s,
-        "presses": sum(m.presses for m in moves),
+        "presses": sum(m.presses for m in moves if m.key not in JOG_STEPS_MM),
+        "rtf": person.rtf,
     }
 
 
@@ -264,22 +326,28 @@ def _bench(seeds: tuple[int, ...]) -> dict[str, Any]:
             person = KeyboardPerson(page)
             person.prepare()
             runs = [episode(person, Path(d), s) for s in seeds]
-        med = {k: statistics.median(r[k] for r in runs) for k in ("wall_s", "sim_s", "expert_s")}
+        keys = ("episode_s", "wall_s", "sim_s", "expert_s")
+        med = {k: statistics.median(r[k] for r in runs) for k in keys}
         tasks[scenario] = {
             "successes": sum(r["success"] for r in runs),
             "episodes": len(runs),
+            "median_episode_s": med["episode_s"],
+            "episode_over_expert": med["episode_s"] / med["expert_s"],
             "median_wall_s": med["wall_s"],
             "median_sim_s": med["sim_s"],
             "median_expert_s": med["expert_s"],
             "sim_over_expert": med["sim_s"] / med["expert_s"],
             "median_presses": statistics.median(r["presses"] for r in runs),
+            "median_rtf": statistics.median(r["rtf"] for r in runs),
             "failed_seeds": [r["seed"] for r in runs if not r["success"]],
         }
     return {
         **tasks,
-        "input": f"keyboard only (Playwright key presses, jog step {STEP_MM} mm, 3D view off)",
+        "input": f"keyboard only (Playwright key presses, steps {COARSE_MM} mm down to 1 mm, "
+        "3D view off)",
         "client": "Chromium via Playwright (headless, --disable-gpu)",
-        "targets": {"successes": ">= 9/10 per task", "time": "median <= 2x the expert's"},
+        "targets": {"successes": ">= 9/10 per task", "time": "median episode <= 2x the expert's"},
         "seeds": list(seeds),
-        "rtf_note": "wall time includes the machine's real-time factor; sim_s is the bench's",
+        "rtf_note": "episode_s is the saved episode's simulated length; wall_s and sim_s run from "
+        "Record to saved, wall_s at the machine's real-time factor",
     }

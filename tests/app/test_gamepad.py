@@ -1,5 +1,6 @@
-"""The gamepad input (studio/app/gamepad.py): the mapping, the request's checks over a real
-socket, and that only the client in control drives (a real idle viser server, no browser)."""
+"""The gamepad and SpaceMouse input (studio/app/gamepad.py): the mappings, the request's checks
+over a real socket, and that only the client in control drives (a real idle viser server, no
+browser)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,21 @@ def test_the_sticks_and_triggers_map_to_a_world_twist() -> None:
     np.testing.assert_allclose(lin, [0, 0, 0.5 * LINEAR_M_S])
     _, ang = twist([0.0, 0.0, 1.0, 0.0], [0.0] * 4 + [1.0])  # right stick right, LB
     np.testing.assert_allclose(ang, [-ANGULAR_RAD_S, 0, -ANGULAR_RAD_S])
+
+
+def test_a_spacemouse_moves_the_tool_as_its_cap_is_pushed() -> None:
+    """HID axes (x right, y toward the person, z down), the person facing the robot along +x."""
+    away, right, lift = [0, -1.0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, 0], [0, 0, -1.0, 0, 0, 0]
+    for hid, world in ((away, [1, 0, 0]), (right, [0, -1, 0]), (lift, [0, 0, 1])):
+        lin, ang = twist(hid, [0.0, 0.0], "spacemouse")
+        np.testing.assert_allclose(lin, np.array(world) * LINEAR_M_S)
+        np.testing.assert_allclose(ang, 0)
+    # the cap twisted clockwise seen from above (about HID +z, which points down): yaw right
+    _, ang = twist([0, 0, 0, 0, 0, 1.0], [0.0, 0.0], "spacemouse")
+    np.testing.assert_allclose(ang, [0, 0, -ANGULAR_RAD_S])
+    # the same six readings from a standard pad are its sticks, not a SpaceMouse's cap
+    lin, _ = twist(right, [0.0] * 8, "pad")
+    np.testing.assert_allclose(lin, [0, -LINEAR_M_S, 0])
 
 
 @pytest.fixture
@@ -62,6 +78,12 @@ def test_only_the_holders_pad_drives_and_bad_readings_are_refused(
     assert _get(panes, "/gamepad/1/input?a=0,-1,0,0&b=0") == 200  # stick up: forward, +x
     jog = state.take_requests().jog_world_m
     assert jog is not None and jog[0] > 0 and jog[1] == jog[2] == 0
-    for bad in ("a=nan&b=0", "a=2,0&b=0", "a=0&b=-1", "a=x&b=0", "a=" + ",".join(["0"] * 40)):
+    spacemouse_right = "/gamepad/1/input?k=spacemouse&a=0,0,0,0,0,0&b=0,1"
+    assert _get(panes, spacemouse_right) == 200  # its right button: record
+    assert state.take_requests().record == "start"
+    assert _get(panes, "/gamepad/1/input?k=pad&a=0,0,0,0&b=" + "0," * 8 + "1") == 200  # Back
+    assert state.take_requests().clutch_engaged is False
+    too_many = "a=" + ",".join(["0"] * 40)
+    for bad in ("k=wheel&a=0&b=0", "a=nan&b=0", "a=2,0&b=0", "a=0&b=-1", "a=x&b=0", too_many):
         assert _get(panes, f"/gamepad/1/input?{bad}") == 400, bad
     assert _get(panes, "/gamepad/1") == 200  # the frame's document

@@ -1,4 +1,5 @@
-"""The live bench holds while the 3D view shows something else, and never mid-recording.
+"""The live bench holds while the 3D view shows something else, and never mid-recording; the
+clutch lets go of the master's target and takes it back where the master is.
 
 The real physics thread (MuJoCo, mink master, 1 kHz paced) and a real recorder; the cameras a
 recording needs come from a real `SensorRig` (the sensor thread's job in the studio).
@@ -10,6 +11,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from recorder import Dataset, Recorder, RecorderConfig
@@ -114,3 +116,33 @@ def test_the_status_gives_the_nearest_obstacle_as_mujoco_measures_it(bench) -> N
     status = state.get_status()
     assert status.nearest_obstacle_m == pytest.approx(nearest, abs=2e-3)
     assert "wall_behind_ee" in status.nearest_pair  # Scenario III at home: the wall, 4 cm
+
+
+def test_an_open_clutch_ignores_the_inputs_and_engaging_does_not_move_the_arm(bench) -> None:
+    state, ph, _ = bench
+
+    def target() -> np.ndarray:
+        with state.lock:
+            return ph.session.master.T_base_target.copy()
+
+    state.request_clutch(False)
+    until(lambda: not state.get_status().clutch_engaged)
+    held = target()
+    state.request_jog(np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.0, 0.3]))
+    dragged = held.copy()
+    dragged[0, 3] += 0.05
+    state.request_target(dragged)  # a gizmo drag
+    time.sleep(0.2)
+    np.testing.assert_array_equal(target(), held)  # neither the keys nor the gizmo moved it
+    notices = []
+    while not state.notices.empty():
+        notices.append(state.notices.get_nowait().title)
+    assert "Clutch open" in notices
+    state.toggle_clutch()  # engaged again: the target is where the master is
+    until(lambda: state.get_status().clutch_engaged)
+    with state.lock:
+        np.testing.assert_allclose(
+            ph.session.master.T_base_target, ph.session.master.T_base_tcp(), atol=1e-9
+        )
+    state.request_jog(np.array([0.0, 0.0, 0.02]))
+    until(lambda: target()[2, 3] > held[2, 3] + 0.015)  # and the keys move it again

@@ -193,9 +193,10 @@ def test_a_recording_made_with_the_gizmo_lands_in_the_catalog_at_exact_rates(
 
 
 def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, data: Path) -> None:
-    """Keys only (U up, J left, 10 mm a press; Shift+U turns 5 degrees about world +z), checked
-    on the recorded slave joints through pinocchio's forward kinematics of the URDF, which
-    shares nothing with the page."""
+    """Keys only (U up, J left, 10 mm a press; Shift+U turns 5 degrees about world +z; 4 picks
+    the 20 mm step for I, forward; I with the clutch open (C) moves nothing), checked on the
+    recorded slave joints through pinocchio's forward kinematics of the URDF, which shares
+    nothing with the page."""
     import pinocchio as pin
 
     from policy.safety.panda import end_effector, panda_urdf_path
@@ -204,9 +205,11 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
     page.get_by_role("button", name="Record (R)").click()  # type: ignore[attr-defined]
     wait_text(page, "REC")
     time.sleep(0.5)
-    for key in ("U", "U", "J", "J", "Shift+U", "Shift+U"):
+    for key in ("U", "U", "J", "J", "Shift+U", "Shift+U", "4", "I", "C", "I", "I", "C"):
         page.keyboard.press(key)  # type: ignore[attr-defined]
         time.sleep(0.3)
+    assert page.get_by_label("Jog step [mm]").first.input_value() == "20"  # type: ignore[attr-defined]
+    page.keyboard.press("3")  # type: ignore[attr-defined]  # back on the default 10 mm
     time.sleep(2.5)  # the slave settles on the master's new target
     page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
     wait_text(page, "Episode saved")
@@ -226,20 +229,25 @@ def test_keyboard_jog_moves_the_slave_by_the_step_in_world_axes(page: object, da
 
     (p0, R0), (p1, R1) = pose(states[0].position), pose(states[-1].position)
     # the turn is about the tool's own point: it moves the tool centre point nowhere
-    np.testing.assert_allclose(p1 - p0, [0.0, 0.02, 0.02], atol=0.005)
+    np.testing.assert_allclose(p1 - p0, [0.02, 0.02, 0.02], atol=0.005)
     turn = pin.log3(R1 @ R0.T)  # world-frame rotation vector
     np.testing.assert_allclose(turn, [0.0, 0.0, np.deg2rad(10.0)], atol=np.deg2rad(1.5))
 
 
 # A synthetic pad behind the browser's Gamepad API, in every frame of the page: the gamepad
-# frame sees a standard-mapping gamepad whose axes and buttons the test sets in that frame.
+# frame sees a standard-mapping gamepad whose axes and buttons the test sets in that frame
+# (or, with another id and no mapping, a SpaceMouse as Chromium lists one).
 FAKE_PAD = """
-window.__pad = {axes: [0, 0, 0, 0], buttons: new Array(17).fill(0)};
+window.__pad = {id: "Synthetic pad (STANDARD GAMEPAD)", mapping: "standard",
+                axes: [0, 0, 0, 0], buttons: new Array(17).fill(0)};
 navigator.getGamepads = () => { const p = window.__pad; return [{
-  id: "Synthetic pad (STANDARD GAMEPAD)", index: 0, connected: true, mapping: "standard",
+  id: p.id, index: 0, connected: true, mapping: p.mapping,
   timestamp: performance.now(), axes: p.axes.slice(),
   buttons: p.buttons.map(v => ({value: v, pressed: v > 0.5, touched: v > 0}))}]; };
 """
+
+SPACEMOUSE = """window.__pad = {id: "3Dconnexion SpaceMouse Compact (Vendor: 256f Product: c635)",
+                mapping: "", axes: [0, 0, 0, 0, 0, 0], buttons: [0, 0]}"""
 
 
 def _gamepad_frame(pg: object) -> object:
@@ -275,8 +283,9 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
     page: object, browser: object, studio: Studio, data: Path
 ) -> None:
     """Synthetic Gamepad API input in a second page that takes control: the right trigger
-    lifts, the left stick pushed right moves right (-y), A closes the gripper; checked on the
-    recorded joints (pinocchio's kinematics) and the master's recorded gripper command."""
+    lifts, the left stick pushed right moves right (-y), A closes the gripper; then a SpaceMouse
+    (six HID axes, no standard mapping) with its cap pushed away moves forward (+x); checked on
+    the recorded joints (pinocchio's kinematics) and the master's recorded gripper command."""
     pad = browser.new_page()  # type: ignore[attr-defined]
     try:
         pad.set_default_timeout(T_UI)
@@ -301,6 +310,11 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
         frame.evaluate("window.__pad.buttons[0] = 1")  # A
         time.sleep(0.4)
         frame.evaluate("window.__pad.buttons[0] = 0")
+        frame.evaluate(SPACEMOUSE)
+        shown.get_by_text("SpaceMouse: 3Dconnexion").wait_for()
+        frame.evaluate("window.__pad.axes[1] = -1")  # the cap pushed away from the person
+        time.sleep(0.8)
+        frame.evaluate("window.__pad.axes[1] = 0")
         wait_sim(pad, 2.5)  # the slave settles on the target
         pad.get_by_role("button", name="Stop and save").click()
         wait_text(pad, "Episode saved")
@@ -312,7 +326,7 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
         master = list(ep.iter_topic("/master/joint_states"))
     dx, dy, dz = _flange(slave)
     # 0.15 m/s for 0.8 s of wall time each (the page sends 20 readings a second)
-    assert 0.05 < dz < 0.2 and -0.2 < dy < -0.05 and abs(dx) < 0.03, (dx, dy, dz)
+    assert 0.05 < dz < 0.2 and -0.2 < dy < -0.05 and 0.05 < dx < 0.2, (dx, dy, dz)
     assert master[0].gripper == 0.0 and master[-1].gripper == 1.0
 
 
@@ -437,6 +451,63 @@ def test_a_filtered_replay_runs_side_by_side_with_overlays_and_is_recorded(
     with EpisodeReader.open(data / "replays" / rows[0].path) as ep:
         assert ep.topics["/safety/filter"].count > 0
     screenshot(page, "replay")
+
+
+def test_taking_over_a_replay_records_a_correction_that_trains(
+    page: object, data: Path, tmp_path: Path
+) -> None:
+    """Mid-replay, Take over A: that rollout's world goes onto the live bench, the keys drive it
+    and Stop and save catalogs a correction episode (operator, checkpoint, what it corrects)
+    at the native rates, continuing from the rollout's arm without a jump; labelled a success,
+    the trainer weights its samples and trains on it."""
+    from policy.config import preset
+    from policy.data import open_source
+    from policy.train import sample_probabilities, train
+
+    tab(page, "Replay")
+    pick(page, "Checkpoint", "(none)", nth=1)  # rollout A alone
+    page.get_by_role("button", name="Run side by side").click()  # type: ignore[attr-defined]
+    take = page.get_by_role("button", name="Take over A")  # type: ignore[attr-defined]
+    deadline = time.monotonic() + 120
+    while not take.is_enabled():
+        assert time.monotonic() < deadline, "Take over A never became available"
+        time.sleep(0.1)
+    take.click()
+    wait_text(page, "Taken over")
+    wait_text(page, "REC")  # the correction is recording on the live bench
+    tab(page, "Teleop")
+    page.get_by_text("sim t").first.click()  # type: ignore[attr-defined]  # keys to the page
+    for _ in range(2):
+        page.keyboard.press("U")  # type: ignore[attr-defined]
+        time.sleep(0.3)
+    wait_sim(page, 1.5)
+    page.get_by_role("button", name="Stop and save").click()  # type: ignore[attr-defined]
+    wait_text(page, "Episode saved")
+    with Dataset.open(data / "episodes") as ds:
+        rows, _ = ds.episodes()
+    (row,) = [r for r in rows if r.operator == "correction"]
+    assert row.label in ("success", "failure")
+    m = row.messages
+    assert m["/slave/joint_commands"] == m["/slave/joint_states"] == 2 * m["/master/joint_states"]
+    with EpisodeReader.open(data / "episodes" / row.path) as ep:
+        meta = ep.meta
+        commands = np.array([c.position for c in ep.iter_topic("/slave/joint_commands")])
+        states = np.array([c.position for c in ep.iter_topic("/slave/joint_states")])
+    assert meta.checkpoint == "runs/tiny3" and "taken over by hand" in meta.corrects
+    assert meta.scenario == "mirror"
+    # the rollout's arm, not the home pose: the first command is where the slave already was
+    assert np.abs(commands[0] - states[0]).max() < 0.02
+    assert np.abs(np.diff(commands, axis=0)).max() < 0.01  # no jump at 1 kHz
+    with Dataset.open(data / "episodes") as ds:  # the trainer takes successes: say it was one
+        ds.label(row.episode_id, success=True, note="corrected by hand")
+    cfg = preset("tiny", model={"variant": "rgbtd"}, steps=1, correction_weight=3.0)
+    m = cfg.model
+    source = open_source(str(data / "episodes"), horizon=m.horizon, image_size=m.image_size)
+    p = sample_probabilities(source, cfg.train)
+    is_correction = np.array(source.operator_of_sample()) == "correction"
+    assert p is not None and is_correction.any()
+    np.testing.assert_allclose(p[is_correction] / p[~is_correction].max(), 3.0)
+    assert train(cfg, source, tmp_path / "run", device="cpu").exists()
 
 
 def test_what_the_slave_touches_is_highlighted_and_named(page: object) -> None:
