@@ -66,7 +66,8 @@ class KeyboardJog:
             )
         for key, mm in JOG_STEPS_MM.items():
             gui.add_command(f"Jog step {mm} mm", hotkey=key).on_trigger(self._step(mm))  # type: ignore[arg-type]
-        gui.add_command("Clutch: engage / let go", hotkey=CLUTCH_KEY).on_trigger(self.toggle_clutch)
+        clutch = gui.add_command("Clutch: engage / let go", hotkey=CLUTCH_KEY)  # type: ignore[arg-type]
+        clutch.on_trigger(self.toggle_clutch)
 
     def _jog(self, axis: int, sign: float) -> Callable[[Any], None]:
         def on_key(e: Any) -> None:

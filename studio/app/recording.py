@@ -99,7 +99,7 @@ class LiveRecording:
         t0_ns: int,
         *,
         operator: str,
-        **meta: str,
+        **meta: Any,
     ) -> OffsetSink:
         """(physics thread) open an episode at session time t0_ns; returns the session sink.
         `meta`: EpisodeMeta fields to set (a correction's checkpoint and corrects)."""
