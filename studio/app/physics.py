@@ -72,11 +72,7 @@ class PhysicsThread(threading.Thread):
                     log.exception("building the world %s failed", req.world)
                 self.state.notify("Scenario not changed", str(exc))
             else:
-                self.world, self.session = world, TeleopSession(world)
-                self.session.set_filter(self._filter_on)
-                self.generation += 1
-                self.cameras = None
-                self.state.master_target_version += 1
+                self._install(world)
         s = self.session
         self._clutch(req)
         try:
@@ -111,15 +107,18 @@ class PhysicsThread(threading.Thread):
         """A replay's world onto the bench: the master placed at the slave's last set point (so
         neither jumps), and a correction episode recorded from there until Stop."""
         self.recording.end(keep=True, success=self.world.success())
-        self.session.sink = None
-        self.world, self.session = t.world, TeleopSession(t.world, start_q=t.start_q)
-        self.session.set_filter(self._filter_on)
-        self.generation += 1
-        self.cameras = None  # the sensor thread calibrates the new world's, then recording starts
-        self.state.master_target_version += 1
+        self._install(t.world, start_q=t.start_q)
         self._engaged = True
         self._record_pending, self._operator = "start", CORRECTION_OPERATOR
         self._meta = {"checkpoint": t.checkpoint, "corrects": t.corrects}
+
+    def _install(self, world: World, start_q: np.ndarray | None = None) -> None:
+        """`world` on the bench, a new session on it (from `start_q`, default home)."""
+        self.world, self.session = world, TeleopSession(world, start_q=start_q)
+        self.session.set_filter(self._filter_on)
+        self.generation += 1
+        self.cameras = None  # the sensor thread calibrates the new world's cameras
+        self.state.master_target_version += 1
 
     def _clutch(self, req: Requests) -> None:
         """Apply a clutch change; while it is open, drop the requests that move the target."""

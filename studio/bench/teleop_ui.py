@@ -190,7 +190,6 @@ class KeyboardPerson:
                 raise StudioError("the page's world was not rebuilt after Reset")
             time.sleep(0.1)
         self.wait_sim(1.0)  # objects settle, cameras calibrated
-        self.read_rtf()
         m = STATUS.search(self.status().replace("*", ""))
         if m is None:
             raise StudioError(f"cannot read the task from the status bar: {self.status()!r}")
