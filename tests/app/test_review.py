@@ -222,13 +222,15 @@ def _time_slider(page: Any) -> Any:
 
 
 def _slope(samples: list[list[float]], t0: float, t1: float) -> float:
-    """Episode seconds per page second of the scrubber between page times t0 and t1."""
+    """Episode seconds per page second of the scrubber between page times t0 and t1, from the
+    first and last value the page saw in the window: a busy page sees the values in bursts,
+    and a line fitted through a burst is steep while the window's end to end pace is not."""
     pts = np.array([p for p in samples if t0 <= p[0] <= t1])
     back = np.flatnonzero(np.diff(pts[:, 1]) < 0) if len(pts) else []
     if len(back):  # playback loops at the episode's end: keep what came before
         pts = pts[: back[0] + 1]
     assert len(pts) >= 3, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
-    return float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
+    return float((pts[-1, 1] - pts[0, 1]) / (pts[-1, 0] - pts[0, 0]))
 
 
 def _stop_playing(page: Any) -> None:
@@ -259,10 +261,10 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
 
     try:
         page.evaluate(SCRUB_LOG, _time_id(page))
-        a0, a1 = window(2.0)
+        a0, a1 = window(3.0)
         page.get_by_label("Speed").first.click()
         page.get_by_role("option", name="2x", exact=True).click()
-        b0, b1 = window(2.0)
+        b0, b1 = window(3.0)
         samples = page.evaluate("() => window.__scrub")
     finally:
         _stop_playing(page)
