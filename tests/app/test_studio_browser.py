@@ -462,7 +462,8 @@ def test_taking_over_a_replay_records_a_correction_that_trains(
     the trainer weights its samples and trains on it."""
     from policy.config import preset
     from policy.data import open_source
-    from policy.train import sample_probabilities, train
+    from policy.sampling import sample_probabilities
+    from policy.train import train
 
     tab(page, "Replay")
     pick(page, "Checkpoint", "(none)", nth=1)  # rollout A alone

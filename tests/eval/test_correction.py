@@ -17,7 +17,8 @@ from mcap.reader import make_reader
 from policy.config import preset
 from policy.data import open_source
 from policy.inference import Policy
-from policy.train import sample_probabilities, train
+from policy.sampling import sample_probabilities
+from policy.train import train
 from recorder import Dataset, Recorder, RecorderConfig
 from studio.cli import main
 from studio.eval.correction import OPERATOR, run_with_takeover

@@ -16,7 +16,8 @@ import torch
 from policy.config import PRESETS, PolicyError, TrainConfig, preset
 from policy.data import SyntheticEpisodes
 from policy.inference import Policy, checkpoint_paths, load_checkpoint
-from policy.train import lr_factor, resolve_device, train
+from policy.train import resolve_device, train
+from policy.train_state import lr_factor
 
 torch.set_num_threads(1)
 
