@@ -47,7 +47,8 @@ def resolve_device(name: str) -> torch.device:
 
 
 @contextlib.contextmanager
-def _sigterm_sets(stop: threading.Event) -> Iterator[None]:
+def sigterm_sets(stop: threading.Event) -> Iterator[None]:
+    """SIGTERM sets `stop` inside the block (in the main thread; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -193,7 +194,7 @@ def train(
     aug = RGBAugment(crop_scale=crop) if cfg.rgb_photometric else RGBAugment.crop_only(crop)
     window = _Window(cfg.batch_size * cfg.grad_accum * world, cfg.steps)
     step = saved_step = run.start
-    with _sigterm_sets(stop):
+    with sigterm_sets(stop):
         while step < cfg.steps and not distributed.stop_agreed(stop, world, dev):
             for micro in range(cfg.grad_accum):
                 idx, rng = draws(step, micro)

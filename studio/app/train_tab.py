@@ -1,5 +1,7 @@
 """The Train tab: pick episodes (label, scenario), variant, preset, steps and a run name; launch
-`safenight train` as a child process; progress bar, live loss curve (uPlot), ETA, cancel.
+`safenight train` as a child process, here or on a Ray cluster (*Run on*: the run folder must
+then be on storage the cluster's nodes reach); progress bar, live loss curve (uPlot), ETA,
+cancel.
 
 A finished run (any run folder with a checkpoint) appears in the Replay tab's checkpoint list.
 """
@@ -23,6 +25,7 @@ from studio.app.jobs import Worker
 from studio.app.paths import DataDir
 from studio.app.state import StudioState
 from studio.app.training import TrainingRun, select_episodes
+from studio.cluster.ray_pool import check_address
 from studio.errors import StudioError
 from studio.sim.scenarios import REGISTRY
 
@@ -31,6 +34,7 @@ ANY = "any"
 MAX_STEPS = 100_000
 LABEL_CHOICES = {"success": ("success",), "success + unlabelled": ("success", "unlabelled")}
 LABEL_CHOICES["all"] = ("success", "failure", "unlabelled")
+HERE, CLUSTER = "this machine", "Ray cluster"
 
 
 class TrainTab:
@@ -63,6 +67,9 @@ class TrainTab:
             hi=max(1, os.cpu_count() or 1),
             notify=lambda t, m, c: self.state.notify(t, m, client_id=c),
         )
+        self.where = gui.add_dropdown("Run on", (HERE, CLUSTER), initial_value=HERE)
+        # auto: the cluster this machine joined (`ray start`); local or HOST:PORT also work
+        self.address = gui.add_text("Ray address", initial_value="auto", disabled=True)
         self.name = gui.add_text("Run name", initial_value="run1")
         self.plan = gui.add_markdown(self._plan_text())
         self.start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
@@ -85,7 +92,31 @@ class TrainTab:
             f"{self.scenario.value}, {self.variant.value}, {self.preset.value}, "
             f"{self.steps.value} steps"
             + (f" on {self.processes.value} processes (DDP)" if self.processes.value > 1 else "")
+            + (f" on the Ray cluster at {plain(self.address.value)}" if self._on_ray else "")
         )
+
+    @property
+    def _on_ray(self) -> bool:
+        return bool(self.where.value == CLUSTER)
+
+    def _ray_address(self) -> str | None:
+        """The cluster's address as `--ray` takes it (None: this machine); StudioError if the
+        address or the process count cannot be used there."""
+        if not self._on_ray:
+            return None
+        if self.processes.value > 1:
+            raise StudioError(
+                "a run on the Ray cluster is one process on one node; set Processes to 1 "
+                "(DDP over processes runs on this machine)"
+            )
+        address = self.address.value.strip()
+        try:
+            return check_address(address)
+        except StudioError:
+            raise StudioError(
+                f"Ray address {plain(address)!r}: accepted: auto, local or HOST:PORT "
+                "(e.g. 10.0.0.5:6379)"
+            ) from None
 
     def _wire(self) -> None:
         inputs = (
@@ -95,10 +126,16 @@ class TrainTab:
             self.preset,
             self.steps.handle,
             self.processes.handle,
+            self.where,
+            self.address,
             self.name,
         )
         for handle in inputs:
             handle.on_update(lambda _: setattr(self.plan, "content", self._plan_text()))
+
+        @self.where.on_update
+        def _(_: Any) -> None:
+            self.address.disabled = not self._on_ray
 
         @self.start.on_click
         def _(e: Any) -> None:
@@ -111,6 +148,7 @@ class TrainTab:
                 return
             try:
                 run_dir = self.data.child(self.data.runs, self.name.value)
+                ray = self._ray_address()
             except StudioError as exc:
                 self.state.notify("Training not started", str(exc), client_id=e.client_id)
                 return
@@ -128,6 +166,7 @@ class TrainTab:
                 self.preset.value,
                 self.steps.value,
                 self.processes.value,
+                ray,
             )
             self.start.disabled = True
             self.worker.submit(
@@ -148,6 +187,7 @@ class TrainTab:
         preset: str,
         steps: int,
         processes: int = 1,
+        ray: str | None = None,
     ) -> None:
         """(worker) pick the episodes into RUN_DIR/data and start the child."""
         try:
@@ -167,11 +207,13 @@ class TrainTab:
                 preset=preset,
                 steps=steps,
                 processes=processes,
+                ray=ray,
             )
             self._reported = False
             self.cancel.disabled = False
             self.info.content = (
                 f"**{run_dir.name}**: {n} episodes, {variant}, {preset}, {steps} steps"
+                + (f", on the Ray cluster at {plain(ray)}" if ray is not None else "")
             )
         finally:
             self.start.disabled = self.run is not None and not self.run.finished

@@ -1,5 +1,8 @@
 """`safenight train` as a child process of the studio: start, follow its JSON lines, cancel.
 
+On a Ray cluster the child is `safenight train --ray ADDRESS`, which runs the trainer as a task
+on a node and prints the same lines, so it is followed and cancelled in the same way.
+
 The episodes picked in the Train tab are hard-linked (copied across file systems) into
 `RUN_DIR/data/`, each with a label sidecar that keeps its trim and marks it unlabelled, so the
 trainer's rule ("success, or all when none is labelled") trains on exactly the picked ones.
@@ -68,6 +71,7 @@ class TrainingRun:
         preset: str,
         steps: int,
         processes: int = 1,
+        ray: str | None = None,
     ):
         self.run_dir = run_dir
         self.processes = processes
@@ -84,7 +88,9 @@ class TrainingRun:
             *launcher,
             *("train", str(data_dir)),
             *("--variant", variant, "--preset", preset, "--steps", str(steps)),
-            *("--out", str(run_dir), "--device", "cpu"),
+            *("--out", str(run_dir)),
+            # on a cluster the task asks for a GPU where one is (studio/cluster/training.py)
+            *(("--device", "auto", "--ray", ray) if ray is not None else ("--device", "cpu")),
         ]
         log.info("training: %s", " ".join(cmd))
         self.proc = subprocess.Popen(

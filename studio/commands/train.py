@@ -5,16 +5,21 @@ Runs the trainer in this process and prints its progress as JSON lines (one obje
 the same lines go to RUN_DIR/progress.jsonl. Re-running with the same --out resumes from the
 newest checkpoint; SIGTERM stops after the current step with a checkpoint. Under
 `torchrun --nproc_per_node=N -m studio.cli train ...` it trains with DDP (docs/training.md).
+With `--ray ADDRESS` the run is one task on a Ray cluster (`studio/cluster/training.py`): the
+same lines, streamed back; DATA_DIR and --out must be on storage every node reaches.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 from typing import Any
 
 from policy.config import PRESETS, VARIANTS, ModelConfig, TrainConfig
 from policy.flags import flag_fields
+from studio.cluster.ray_pool import ADDRESS_HELP, check_address
+from studio.errors import StudioError
 
 # The config classes whose `flag(...)` fields the command sets, each one `--field-name`.
 SECTIONS = (ModelConfig, TrainConfig)
@@ -27,6 +32,7 @@ def register(sub: Any) -> None:
     p.add_argument("--preset", default="cpu", choices=sorted(PRESETS), help="model size, schedule")
     p.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (resumes)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
+    p.add_argument("--ray", metavar="ADDRESS", help="train as one task; " + ADDRESS_HELP)
     for cls in SECTIONS:
         for f in flag_fields(cls):
             name, what = "--" + f.name.replace("_", "-"), f"{f.help} (preset default)"
@@ -51,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
 
     model = {"variant": args.variant, **given(args, ModelConfig)}
     config = preset(args.preset, model=model, **given(args, TrainConfig))
+    if args.ray is not None:
+        return _on_ray(args, config)
     # Recorded views are decoded once per episode at the model's image size (decoded-sample
     # cache, policy/data_mcap.py), so a training step costs the forward / backward only.
     source = open_source(
@@ -61,6 +69,28 @@ def run(args: argparse.Namespace) -> int:
     )
     # The trainer reports on rank 0 only, so under torchrun one process prints.
     train(config, source, args.out, device=args.device, on_event=_print_line)
+    return 0
+
+
+def _on_ray(args: argparse.Namespace, config: Any) -> int:
+    import threading
+
+    from policy.train import sigterm_sets
+    from studio.cluster.training import train_on_ray
+
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        raise StudioError("--ray trains one process; DDP runs under torchrun without --ray")
+    address, stop = check_address(args.ray), threading.Event()
+    with sigterm_sets(stop):
+        train_on_ray(
+            address,
+            config,
+            args.data,
+            args.out,
+            device=args.device,
+            on_event=_print_line,
+            stop=stop,
+        )
     return 0
 
 

@@ -419,6 +419,18 @@ def test_a_short_training_run_from_the_train_tab_finishes_and_appears_in_replay(
     name = text_input(page, "Run name")
     name.fill("tiny3")
     name.press("Enter")
+    # on a cluster: an address Ray would not take is refused before anything is written
+    pick(page, "Run on", "Ray cluster")
+    address = text_input(page, "Ray address")
+    address.fill("nowhere")
+    address.press("Enter")
+    wait_text(page, "tiny, 3 steps on the Ray cluster at nowhere")
+    page.get_by_role("button", name="Start training").click()  # type: ignore[attr-defined]
+    wait_text(page, "Ray address 'nowhere': accepted: auto, local or HOST:PORT")
+    assert not (data / "runs" / "tiny3").exists()
+    pick(page, "Run on", "this machine")
+    back = re.compile(r"rgbtd, tiny, 3 steps$")  # the cluster's words gone: on this machine
+    page.get_by_text(back).first.wait_for(timeout=90_000)  # type: ignore[attr-defined]
     # The server's own summary of the inputs: the click must not overtake them (a busy
     # software-WebGL page can deliver a debounced input after a later click).
     wait_text(page, "Next run tiny3: episodes all, scenario any, rgbtd, tiny, 3 steps")

@@ -221,3 +221,61 @@ def test_ray_local_starts_a_cluster_of_its_own_and_an_unreachable_head_is_refuse
     assert done.returncode == 2 and time.monotonic() - t0 < 60
     (line,) = done.stderr.strip().splitlines()
     assert "--ray '127.0.0.1:1': no Ray head answers there" in line
+
+
+def test_training_on_ray_streams_its_progress_stops_on_request_and_resumes(cluster, tmp_path):
+    import threading
+
+    from policy.config import preset
+    from policy.inference import Policy, checkpoint_paths
+    from studio.cluster.training import train_on_ray
+
+    config = preset("tiny", model={"variant": "rgbtd"}, steps=40, log_every=1, checkpoint_every=10)
+    run_dir, stop, events = tmp_path / "run", threading.Event(), []
+
+    def on_event(event: dict) -> None:
+        events.append(event)
+        if event["event"] == "step" and event["step"] >= 3:
+            stop.set()  # as the driver's SIGTERM handler does
+
+    kwargs = {"device": "cpu", "on_event": on_event, "stop": stop}
+    train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
+    end = events[-1]
+    assert events[0]["event"] == "start" and end["event"] == "stopped" and end["step"] < 40
+    # every event reached the driver, in order, and the task wrote the same progress file
+    lines = (run_dir / "progress.jsonl").read_text().splitlines()
+    assert [json.loads(line) for line in lines] == events
+    assert checkpoint_paths(run_dir)[-1].name == f"step_{end['step']:07d}.pt"
+
+    stop.clear()
+    events.clear()
+    kwargs["on_event"] = events.append
+    path = train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
+    assert events[0] == {**events[0], "event": "start", "step": end["step"]}  # resumed
+    assert events[-1] == {"event": "done", "step": 40} and path.endswith("step_0000040.pt")
+    assert Policy.load(run_dir).variant == "rgbtd"
+
+
+def test_training_on_a_cluster_without_a_gpu_refuses_cuda_in_one_line(cluster, tmp_path, capsys):
+    argv = ["train", "synthetic:2", "--preset", "tiny", "--steps", "1", "--device", "cuda"]
+    assert main([*argv, "--out", str(tmp_path / "run"), "--ray", "auto"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "--device cuda on the cluster: it has no GPU" in line
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_train_tabs_run_on_the_cluster_is_followed_to_its_end(cluster, tmp_path):
+    from studio.app.training import TrainingRun
+
+    address = ray.get_runtime_context().gcs_address  # the child joins this test's cluster
+    run = TrainingRun(
+        Path("synthetic:2"), tmp_path / "run", variant="rgb", preset="tiny", steps=5, ray=address
+    )
+    deadline = time.monotonic() + 240
+    while not run.finished:
+        assert time.monotonic() < deadline, "the cluster run did not finish in 240 s"
+        time.sleep(0.5)
+    p = run.snapshot()
+    assert (p.state, p.step) == ("done", 5) and p.losses, p.message
+    assert "--ray" in run.proc.args and address in run.proc.args
+    run.stop()
