@@ -59,6 +59,8 @@ ARGS = [
     "--disable-component-update",
     "--disable-sync",
     "--no-first-run",
+    # shared memory in /tmp: a container's /dev/shm is often 64 MB, too small for the renderer
+    "--disable-dev-shm-usage",
 ]
 # The same browser with its GPU pipeline (GPU compositing, WebGL through ANGLE) run in software.
 GPU_PIPELINE_ARGS = [a for a in ARGS if a != "--disable-gpu"] + [
