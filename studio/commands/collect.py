@@ -115,7 +115,6 @@ def run(args: argparse.Namespace) -> int:
     )
 
     from studio.sim.scenarios import scenario_class
-    from studio.teleop.episode import record_episodes
 
     cls = scenario_class(args.scenario)
     if args.episodes < 1:
@@ -137,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
         raise StudioError(
             f"Cannot create the dataset folder {str(args.out)!r} ({exc.strerror})"
         ) from None
+    from studio.teleop.episode import record_episodes  # after the checks: seconds of imports
+
     outcomes: list[EpisodeOutcome] = []
     with (
         cluster(args.ray),

@@ -13,7 +13,7 @@ from studio.eval.cases import HELD_OUT_SEED, LIGHTINGS
 
 
 def register(sub: Any) -> None:
-    from studio.eval.correction import DRIFT_M, PATIENCE
+    from studio.eval.cases import DRIFT_M, PATIENCE
     from studio.eval.improve import SCENARIOS
 
     p = sub.add_parser("improve", help="on-policy corrections -> retrain -> evaluate, in rounds")

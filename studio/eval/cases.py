@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from recorder.metadata import LIGHTINGS
 
-__all__ = ["CASES", "HELD_OUT_SEED", "LIGHTINGS", "PAPER_CASES", "SCENARIOS"]
+__all__ = ["CASES", "DRIFT_M", "HELD_OUT_SEED", "LIGHTINGS", "PAPER_CASES", "PATIENCE", "SCENARIOS"]
 
 CASES: dict[str, str] = {  # case -> scenario
     "hot_cold": "hot_cold",
@@ -20,3 +20,8 @@ SCENARIOS = ("hot_cold", "buried", "mirror")
 # is added to the same bottles), so evaluation must not reuse a demonstration's seed. Collection
 # counts from 0 (`safenight collect --seed`), evaluation from here on.
 HELD_OUT_SEED = 1000
+# The corrections' takeover rule (studio/eval/correction.py): the expert takes over once the
+# policy's tool is more than DRIFT_M from the expert's path, or the rollout has run PATIENCE
+# times the expert's plan without success.
+DRIFT_M = 0.02
+PATIENCE = 1.5

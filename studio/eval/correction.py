@@ -25,6 +25,7 @@ import numpy as np
 
 from recorder import Recorder
 from recorder.metadata import CORRECTION_OPERATOR
+from studio.eval.cases import DRIFT_M, PATIENCE
 from studio.eval.rollout import ActsOnObservations, Rollout
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.episode import SETTLE_S, episode_meta
@@ -35,8 +36,6 @@ from studio.teleop.sink import offer_episode_start
 log = logging.getLogger(__name__)
 
 OPERATOR = CORRECTION_OPERATOR
-DRIFT_M = 0.02
-PATIENCE = 1.5
 
 
 @dataclass(frozen=True)

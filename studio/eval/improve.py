@@ -32,8 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from studio.errors import StudioError
-from studio.eval.cases import HELD_OUT_SEED
-from studio.eval.correction import DRIFT_M, PATIENCE
+from studio.eval.cases import DRIFT_M, HELD_OUT_SEED, PATIENCE
 
 log = logging.getLogger(__name__)
 

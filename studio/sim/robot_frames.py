@@ -13,14 +13,17 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterable
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-import trimesh
 
 from recorder import topics
 from recorder.scene import MeshPart
 from studio.sim import groups
+
+if TYPE_CHECKING:
+    import trimesh
 
 SLAVE_PREFIX = "slave/"
 
@@ -83,6 +86,8 @@ def _links(
 
 
 def _geom_mesh(model: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
+    import trimesh  # here: trimesh (and the scipy it imports) costs ~1 s at every import
+
     kind = model.geom_type[g]
     if kind == mujoco.mjtGeom.mjGEOM_MESH:
         m = model.geom_dataid[g]
@@ -108,6 +113,8 @@ def robot_parts(model: mujoco.MjModel, prefix: str = SLAVE_PREFIX) -> list[MeshP
 
 @lru_cache(maxsize=4)
 def _robot_parts(model: mujoco.MjModel, prefix: str) -> tuple[MeshPart, ...]:
+    import trimesh
+
     names = {b: name for b, name, _ in _bodies(model, prefix)}
     parts = []
     for g in range(model.ngeom):

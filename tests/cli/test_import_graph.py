@@ -74,3 +74,20 @@ def test_the_libraries_never_import_the_studio_and_the_app_never_the_cli():
             if m.startswith("studio.app") and t.startswith(("studio.commands", "studio.cli")):
                 bad.append(f"{m} -> {t}")
     assert not bad, bad
+
+
+def test_building_the_cli_loads_no_simulator_model_or_solver():
+    """Every `safenight` command, `--help` and a one-line refusal included, parses before any
+    of these load: they take seconds to import, and a bad argument must not wait for them."""
+    import subprocess
+    import sys
+
+    heavy = ("mujoco", "torch", "mink", "trimesh", "numba", "viser", "pinocchio", "ray")
+    code = (
+        "import sys, studio.cli\n"
+        "studio.cli.build_parser()\n"
+        f"print(sorted(m for m in {heavy!r} if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "[]"
