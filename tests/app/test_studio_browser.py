@@ -328,6 +328,10 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
     # 0.15 m/s for 0.8 s of wall time each (the page sends 20 readings a second)
     assert 0.05 < dz < 0.2 and -0.2 < dy < -0.05 and 0.05 < dx < 0.2, (dx, dy, dz)
     assert master[0].gripper == 0.0 and master[-1].gripper == 1.0
+    # the pad's part (until A closed the gripper, before the SpaceMouse): nothing along x
+    closed = next(i for i, m in enumerate(master) if m.gripper == 1.0)
+    pad_dx = _flange(master[: closed + 1])[0]
+    assert abs(pad_dx) < 0.03, pad_dx
 
 
 def test_the_safety_filter_stops_the_slave_at_the_wall_the_master_passes(
