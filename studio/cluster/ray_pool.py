@@ -44,7 +44,7 @@ class Resources:
     max_retries: int = 3
 
 
-def _ray() -> Any:
+def import_ray() -> Any:
     try:
         import ray
     except ImportError:
@@ -83,7 +83,7 @@ def _worker_env() -> dict[str, str]:
 def connect(address: str, *, num_cpus: int | None = None) -> Iterator[None]:
     """Join (or, for `local`, start) the cluster for the duration of the block. A Ray session
     already open in this process (a test's, a benchmark's) is used as it is and left open."""
-    ray = _ray()
+    ray = import_ray()
     check_address(address)
     if ray.is_initialized():
         yield
@@ -139,6 +139,28 @@ def _user_error(exc: BaseException) -> BaseException | None:
     return cause if isinstance(cause, one_line) else None
 
 
+def task_error(exc: BaseException, what: str, retries: int) -> BaseException:
+    """The error to raise for a Ray task's failure `exc` (`what`: the task, in words): the
+    error the task raised itself where the CLI reports it in a line, else one StudioError."""
+    from ray.exceptions import RayTaskError, WorkerCrashedError
+
+    if isinstance(exc, RayTaskError):
+        user = _user_error(exc)
+        if user is not None:
+            return user
+        cause = exc.cause
+        first = (str(cause).splitlines() or [""])[0][:300]
+        return StudioError(f"{what} failed on the cluster: {type(cause).__name__}: {first}")
+    if isinstance(exc, WorkerCrashedError):
+        return StudioError(
+            f"a Ray task's worker died {retries + 1} times running {what}; see the node's logs "
+            "(/tmp/ray/session_latest/logs)"
+        )
+    # a lost node or object, Ray's memory monitor
+    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+    return StudioError(f"{what} failed on the cluster ({type(exc).__name__}: {first})")
+
+
 def stream(
     fn: Callable[..., Any],
     calls: Sequence[tuple[Any, ...]],
@@ -155,8 +177,8 @@ def stream(
     itself comes back as that error; Ray's own failures (a worker dead past its retries, a lost
     node) as one StudioError. Closing the iterator early cancels the tasks not yet finished.
     """
-    ray = _ray()
-    from ray.exceptions import RayError, RayTaskError, WorkerCrashedError
+    ray = import_ray()
+    from ray.exceptions import RayError
 
     remote = ray.remote(fn).options(
         num_cpus=resources.num_cpus,
@@ -182,26 +204,8 @@ def stream(
             i = index.pop(ref)
             try:
                 result = ray.get(ref)
-            except RayTaskError as exc:
-                user = _user_error(exc)
-                if user is not None:
-                    raise user from None
-                raise StudioError(
-                    f"call {i} of {len(calls)} failed on the cluster: "
-                    f"{type(exc.cause).__name__}: {str(exc.cause).splitlines()[0][:300]}"
-                ) from None
-            except WorkerCrashedError:
-                raise StudioError(
-                    f"a Ray task's worker died {resources.max_retries + 1} times running "
-                    f"call {i} of {len(calls)}; see the node's logs "
-                    "(/tmp/ray/session_latest/logs)"
-                ) from None
-            except RayError as exc:  # a lost node or object, Ray's memory monitor
-                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
-                raise StudioError(
-                    f"call {i} of {len(calls)} failed on the cluster ({type(exc).__name__}: "
-                    f"{first})"
-                ) from None
+            except RayError as exc:
+                raise task_error(exc, f"call {i} of {len(calls)}", resources.max_retries) from None
             del ref  # its result may leave the object store
             top_up()
             yield i, result

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from studio.cluster.ray_pool import GIB, Resources, _ray, _user_error, connect
+from studio.cluster.ray_pool import GIB, Resources, connect, import_ray, task_error
 from studio.errors import StudioError
 
 # The cpu preset trains with two threads; its model, optimiser and decoded views fit in 4 GiB.
@@ -110,8 +110,8 @@ def train_on_ray(
     """Train `config` on `data` into `run_dir` as one task on the cluster at `address` (see
     `studio.cluster.ray_pool.connect`); `on_event` gets each progress event as it arrives and
     setting `stop` stops the run after its current step. Returns the newest checkpoint's path."""
-    ray = _ray()
-    from ray.exceptions import RayError, RayTaskError
+    ray = import_ray()
+    from ray.exceptions import RayError
 
     with connect(address):
         gpus = _gpus(device, float(ray.cluster_resources().get("GPU", 0.0)))
@@ -137,20 +137,8 @@ def train_on_ray(
                 if ready:
                     break
             path = str(ray.get(ref))
-        except RayTaskError as exc:
-            user = _user_error(exc)
-            if user is not None:
-                raise user from None
-            cause = exc.cause
-            raise StudioError(
-                f"training failed on the cluster: {type(cause).__name__}: "
-                f"{str(cause).splitlines()[0][:300] if str(cause) else ''}"
-            ) from None
         except RayError as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
-            raise StudioError(
-                f"training failed on the cluster ({type(exc).__name__}: {first})"
-            ) from None
+            raise task_error(exc, "training", res.max_retries) from None
         finally:
             ray.kill(channel)
         return path

@@ -80,8 +80,8 @@ def test_a_sweep_on_ray_writes_the_records_and_report_of_the_local_path(cluster,
     assert [r["key"] for r in again] == [t.key for t in tasks]
 
 
-def _busy_trial_workers() -> list[int]:
-    """PIDs of Ray workers running a trial now (Ray titles a busy worker `ray::<function>`)."""
+def _busy_trial_workers(function: bytes = b"run_trial") -> list[int]:
+    """PIDs of Ray workers running `function` now (Ray titles a busy worker `ray::<function>`)."""
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -90,7 +90,7 @@ def _busy_trial_workers() -> list[int]:
             cmdline = (entry / "cmdline").read_bytes()
         except OSError:
             continue
-        if cmdline.startswith(b"ray::run_trial"):
+        if cmdline.startswith(b"ray::" + function):
             pids.append(int(entry.name))
     return pids
 
@@ -223,7 +223,7 @@ def test_ray_local_starts_a_cluster_of_its_own_and_an_unreachable_head_is_refuse
     assert "--ray '127.0.0.1:1': no Ray head answers there" in line
 
 
-def test_training_on_ray_streams_its_progress_stops_on_request_and_resumes(cluster, tmp_path):
+def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(cluster, tmp_path):
     import threading
 
     from policy.config import preset
@@ -249,9 +249,21 @@ def test_training_on_ray_streams_its_progress_stops_on_request_and_resumes(clust
 
     stop.clear()
     events.clear()
-    kwargs["on_event"] = events.append
+    killed: list[int] = []
+
+    def kill_once(event: dict) -> None:  # at its first checkpoint, as a preempted node would
+        events.append(event)
+        if event["event"] == "checkpoint" and not killed:
+            killed.extend(_busy_trial_workers(b"_train_task"))
+            for pid in killed:
+                os.kill(pid, signal.SIGKILL)
+
+    kwargs["on_event"] = kill_once
     path = train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
-    assert events[0] == {**events[0], "event": "start", "step": end["step"]}  # resumed
+    starts = [e["step"] for e in events if e["event"] == "start"]
+    assert killed and starts[0] == end["step"]  # resumed where the stop left it
+    saved = [e["step"] for e in events if e["event"] == "checkpoint"]
+    assert len(starts) == 2 and starts[1] in saved  # Ray's retry resumed from a checkpoint
     assert events[-1] == {"event": "done", "step": 40} and path.endswith("step_0000040.pt")
     assert Policy.load(run_dir).variant == "rgbtd"
 
