@@ -8,10 +8,10 @@ never jumps. libfranka's own limits, rate limiter and reflexes stay on. A reflex
 error ends the loop through libfranka's recovery (`automatic_error_recovery`), reported in one
 line; so does a lost connection.
 
-Not yet: the master arm read in guiding mode, the Franka Hand (`pylibfranka.Gripper`), and the
-seams through which `TeleopSession` and the rollout would drive these (docs/hardware.md). None of
-this has run against a robot here: the loop's logic is tested on RobotState-shaped inputs, the
-connection on an address with no robot behind it.
+The master read in guiding mode and the Franka Hand are `studio.hardware.franka_leader`'s. Not
+yet: the seams through which `TeleopSession` and the rollout would drive these
+(docs/hardware.md). None of this has run against a robot here: the loop's logic is tested on
+RobotState-shaped inputs, the connection on an address with no robot behind it.
 """
 
 from __future__ import annotations
@@ -103,25 +103,31 @@ def connect(ip: str, *, timeout_s: float = 5.0, realtime: bool = True) -> Any:
             f"pylibfranka is not installed ({e}); `pip install pylibfranka`"
         ) from None
     mode = franka.RealtimeConfig.kEnforce if realtime else franka.RealtimeConfig.kIgnore
+    return bounded_connect(lambda: franka.Robot(ip, mode), f"the Franka at {ip}", timeout_s)
+
+
+def bounded_connect(make: Callable[[], Any], what: str, timeout_s: float) -> Any:
+    """`make()` (a libfranka connect) on a thread bounded by `timeout_s`: its result, or one
+    line naming `what` (libfranka's own connect can wait far longer on a silent address)."""
     out: dict[str, Any] = {}
 
     def attempt() -> None:
         try:
-            out["robot"] = franka.Robot(ip, mode)
+            out["device"] = make()
         except Exception as e:  # libfranka's NetworkException, RealtimeException, ...
             out["error"] = e
 
-    t = threading.Thread(target=attempt, daemon=True, name=f"franka-connect-{ip}")
+    t = threading.Thread(target=attempt, daemon=True, name=f"connect {what}")
     t.start()
     t.join(timeout_s)
     if t.is_alive():
-        raise HardwareError(f"no Franka answered at {ip} within {timeout_s:g} s")
+        raise HardwareError(f"no answer from {what} within {timeout_s:g} s")
     if "error" in out:
         why = (
             str(out["error"]).splitlines()[0] if str(out["error"]) else type(out["error"]).__name__
         )
-        raise HardwareError(f"cannot connect to the Franka at {ip}: {why}")
-    return out["robot"]
+        raise HardwareError(f"cannot connect to {what}: {why}")
+    return out["device"]
 
 
 def run_slave(

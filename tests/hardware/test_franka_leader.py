@@ -1,0 +1,157 @@
+"""The master Franka's reader and the Franka Hand without the devices: stand-ins with
+pylibfranka's method names (`Robot.read_once`, `Gripper.grasp / move / read_once`), and
+libfranka's own gripper connect against an address with nothing behind it."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from studio.hardware import HardwareError
+from studio.hardware.franka import SlaveLoop
+from studio.hardware.franka_leader import HAND_OPEN_M, FrankaHand, LeaderReader, connect_hand
+
+HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+@dataclass
+class State:
+    q: np.ndarray
+
+
+class GuidedArm:
+    """A master moved by hand: each `read_once` returns the next pose of a slow sweep of J1;
+    after `fail_after` readings the link is gone."""
+
+    def __init__(self, fail_after: int | None = None, bad_at: int | None = None) -> None:
+        self.n, self.fail_after, self.bad_at = 0, fail_after, bad_at
+
+    def read_once(self) -> State:
+        self.n += 1
+        if self.fail_after is not None and self.n > self.fail_after:
+            raise RuntimeError("libfranka: Network exception: connection lost\nmore detail")
+        q = HOME.copy()
+        q[0] = 1e-4 * self.n
+        if self.n == self.bad_at:
+            q[3] = np.nan
+        return State(q)
+
+
+def _until(check, timeout_s: float = 10.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+
+
+def test_the_master_is_read_in_order_and_drives_the_slave_loop_from_its_joints():
+    loop, seen = SlaveLoop(HOME), []
+
+    def on_reading(t_ns: int, q: np.ndarray) -> None:
+        seen.append((t_ns, q[0]))
+        loop.push_master(q)
+
+    reader = LeaderReader(GuidedArm(bad_at=3), on_reading, rate_hz=2000).start()
+    _until(lambda: len(seen) >= 20)
+    stats = reader.stop()
+    assert not reader.running and reader.error is None
+    times, j1 = zip(*seen, strict=True)
+    assert list(times) == sorted(times) and list(j1) == sorted(j1)  # in order, as read
+    assert 3e-4 not in j1 and stats.readings == len(seen)  # the NaN state was refused
+    q, _ = loop.command(State(HOME))  # the slave's next command moves toward the master
+    assert 0.0 < q[0] <= j1[-1]
+
+
+def test_a_lost_master_link_ends_the_reader_with_one_line():
+    reader = LeaderReader(GuidedArm(fail_after=5), lambda t, q: None, rate_hz=2000).start()
+    _until(lambda: not reader.running)
+    assert reader.stats.readings == 5
+    assert (
+        reader.error
+        == "the master stopped answering: libfranka: Network exception: connection lost"
+    )
+
+
+def test_a_rate_that_is_not_positive_is_refused():
+    with pytest.raises(HardwareError, match="must be positive, got 0"):
+        LeaderReader(GuidedArm(), lambda t, q: None, rate_hz=0)
+
+
+class Hand:
+    """pylibfranka.Gripper's calls, each taking `busy_s` as the fingers move."""
+
+    def __init__(self, busy_s: float = 0.05, fail: bool = False) -> None:
+        self.calls: list[tuple] = []
+        self.width, self.busy_s, self.fail = HAND_OPEN_M, busy_s, fail
+        self.lock = threading.Lock()
+
+    def grasp(self, width, speed, force, epsilon_inner=0.005, epsilon_outer=0.005):  # type: ignore[no-untyped-def]
+        self.calls.append(("grasp", width, speed, force, epsilon_inner, epsilon_outer))
+        time.sleep(self.busy_s)
+        if self.fail:
+            raise RuntimeError("libfranka gripper: command failed")
+        self.width = 0.03  # a bottle's neck between the fingers
+        return True
+
+    def move(self, width, speed):  # type: ignore[no-untyped-def]
+        self.calls.append(("move", width, speed))
+        time.sleep(self.busy_s)
+        self.width = width
+        return True
+
+    def read_once(self) -> State:
+        return type("GripperState", (), {"width": self.width})()  # type: ignore[return-value]
+
+
+def test_the_hand_grasps_whatever_is_between_the_fingers_and_opens_fully():
+    gripper = Hand()
+    hand = FrankaHand(gripper)
+    try:
+        hand.set_closed(True)
+        assert hand.wait_idle()
+        assert gripper.calls == [("grasp", 0.0, 0.1, 20.0, HAND_OPEN_M, HAND_OPEN_M)]
+        assert hand.width_m() == pytest.approx(0.03)
+        hand.set_closed(False)
+        assert hand.wait_idle() and gripper.calls[-1] == ("move", HAND_OPEN_M, 0.1)
+    finally:
+        hand.close()
+
+
+def test_commands_while_the_fingers_move_keep_only_the_newest():
+    gripper = Hand(busy_s=0.3)
+    hand = FrankaHand(gripper)
+    try:
+        hand.set_closed(True)
+        _until(lambda: len(gripper.calls) == 1)  # the grasp is under way
+        for closed in (False, True, False):  # a person toggling while it moves
+            hand.set_closed(closed)
+        assert hand.wait_idle()
+        assert [c[0] for c in gripper.calls] == ["grasp", "move"]
+    finally:
+        hand.close()
+
+
+def test_a_failed_grasp_is_logged_and_the_hand_goes_on(caplog):
+    gripper = Hand(fail=True)
+    hand = FrankaHand(gripper)
+    try:
+        hand.set_closed(True)
+        assert hand.wait_idle()
+        assert "the hand's grasp failed: libfranka gripper: command failed" in caplog.text
+        gripper.fail = False
+        hand.set_closed(False)
+        assert hand.wait_idle() and gripper.calls[-1][0] == "move"
+    finally:
+        hand.close()
+
+
+def test_no_hand_at_the_address_is_one_line_within_the_timeout():
+    t0 = time.monotonic()
+    with pytest.raises(HardwareError, match="the Franka Hand at 192.0.2.1") as e:
+        connect_hand("192.0.2.1", timeout_s=2.0)  # TEST-NET-1: nothing answers
+    assert time.monotonic() - t0 < 4.0
+    assert "\n" not in str(e.value)
