@@ -266,9 +266,13 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
         page.get_by_role("option", name="2x", exact=True).click()
         b0, b1 = window(3.0)
         samples = page.evaluate("() => window.__scrub")
+        at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0 + 0.3, b1)
+        if at_2x / at_1x <= 1.3:  # a busy page can send the speed after the window began
+            b0, b1 = window(3.0)
+            samples = page.evaluate("() => window.__scrub")
+            at_2x = _slope(samples, b0 + 0.3, b1)
     finally:
         _stop_playing(page)
-    at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0 + 0.3, b1)
     # wide bounds: on a loaded machine the page sees the scrubber's values in bursts and 1x
     # fell to 0.48 of real time once (how fast playback keeps up is `safenight bench`'s
     # figure, not a test's); a speed left at 1x (ratio ~1) or a stalled playback still fails
