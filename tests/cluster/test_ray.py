@@ -80,7 +80,7 @@ def test_a_sweep_on_ray_writes_the_records_and_report_of_the_local_path(cluster,
     assert [r["key"] for r in again] == [t.key for t in tasks]
 
 
-def _busy_trial_workers(function: bytes = b"run_trial") -> list[int]:
+def _busy_workers(function: bytes = b"run_trial") -> list[int]:
     """PIDs of Ray workers running `function` now (Ray titles a busy worker `ray::<function>`)."""
     pids = []
     for entry in Path("/proc").iterdir():
@@ -105,7 +105,7 @@ def test_a_worker_killed_mid_trial_is_retried_and_its_trial_appears_once(cluster
             return
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not killed:
-            for pid in _busy_trial_workers():
+            for pid in _busy_workers():
                 os.kill(pid, signal.SIGKILL)  # as a preempted node or the OOM killer would
                 killed.append(pid)
                 break
@@ -254,7 +254,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     def kill_once(event: dict) -> None:  # at its first checkpoint, as a preempted node would
         events.append(event)
         if event["event"] == "checkpoint" and not killed:
-            killed.extend(_busy_trial_workers(b"_train_task"))
+            killed.extend(_busy_workers(b"_train_task"))
             for pid in killed:
                 os.kill(pid, signal.SIGKILL)
 
