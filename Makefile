@@ -11,17 +11,15 @@ export PYOPENGL_PLATFORM ?= egl
 
 setup: $(STAMP)
 
-# Re-run only when the project's dependencies change; torch's CPU build goes in first so that
-# the open `torch>=2.4` range in pyproject never pulls a multi-GB CUDA build. The system
-# packages (apt) install beside the Python ones. pip compiles no bytecode (it does so file by
-# file, for every file of every wheel); importing the project's modules once afterwards writes
-# it for what they use, which the tests' processes then read even where PYTHONDONTWRITEBYTECODE
-# is set: setup and the tests' start are both faster (docs/studio_performance.md).
-$(STAMP): pyproject.toml scripts/setup_system.sh scripts/write_bytecode.py
+# Re-run only when the project's dependencies change. The Python packages (uv where it
+# installs, else pip; scripts/install_python.sh) and the system ones (apt) install side by side.
+# Importing the project's modules once afterwards writes bytecode for what they use, which the
+# tests' processes then read even where PYTHONDONTWRITEBYTECODE is set: setup and the tests'
+# start are both faster (docs/studio_performance.md).
+$(STAMP): pyproject.toml scripts/setup_system.sh scripts/install_python.sh scripts/write_bytecode.py
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	@bash scripts/setup_system.sh & sys=$$!; fail=0; \
-	{ $(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/pip install -q --no-compile $(TORCH); } \
-	  && $(BIN)/pip install -q --no-compile -e ".[test]" \
+	bash scripts/install_python.sh $(BIN) "$(TORCH)" \
 	  && env -u PYTHONDONTWRITEBYTECODE $(BIN)/python scripts/write_bytecode.py || fail=1; \
 	wait $$sys || fail=1; exit $$fail
 	@touch $(STAMP)

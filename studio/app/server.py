@@ -111,6 +111,7 @@ class StudioServer:
             [self.live, self.teleop, self.camera],
             pane_hz=pane_hz,
             rig_factory=rig_factory(bench),
+            frames_wanted=self.teleop.wants_frames,
         )
         self.dataset.on_view = lambda: self._set_view("episode")
         self.replay.on_view = lambda: self._set_view("replay")

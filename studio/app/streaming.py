@@ -6,7 +6,11 @@ to this thread; with a bench file, `studio.hardware.camera_rig` takes the views 
 bench's cameras), hands the frames to an open recording, and updates the live 3D scene and the
 panes (viser JPEG-encodes on this thread, never on the physics thread). While the bench holds
 (`PhysicsThread.held`: the 3D view shows an episode or a replay) it renders nothing new: the
-state it would render has not changed since its last frame.
+state it would render has not changed since its last frame. Nor does it render the simulator's
+views while no recording is open and no page shows a live pane (`frames_wanted`: the panes are
+in another tab, folded or scrolled away): the 3D view and the status still follow the bench.
+A bench's cameras are read at their rate whatever is shown, so that their buffers never go
+stale.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ class LiveFrame:
     """One tick of the live view: the snapshot, its frames, the master target in the world."""
 
     snapshot: mujoco.MjData
-    frames: Frames
+    frames: Frames | None  # None: not rendered (nothing shows or records them)
     T_world_target: np.ndarray | None  # the gizmo's pose; set when moved other than by it
     fps: float
     T_base_target: np.ndarray | None = None  # the master's TCP target in its base frame, always
@@ -63,11 +67,13 @@ class SensorThread(threading.Thread):
         *,
         pane_hz: float = PANE_HZ,
         rig_factory: Callable[[World], Any] = SensorRig,
+        frames_wanted: Callable[[], bool] = lambda: True,
     ):
         super().__init__(name="sensors", daemon=True)
         self.rig_factory = rig_factory  # the simulator's views, or a bench's cameras
         self.state, self.physics, self.recording = state, physics, recording
         self.consumers = consumers
+        self.frames_wanted = frames_wanted  # whether a page shows a live pane now
         self.period_s = 1.0 / pane_hz
         self.frames_rendered = 0
 
@@ -120,17 +126,20 @@ class SensorThread(threading.Thread):
                     # drawn on the slave's target ghost (its base is the world origin), where
                     # the slave will go, not on the master far from the objects
                     T_target = ph.session.master.T_base_target.copy()
-            try:
-                frames = rig.render(snap, k)
-            except StudioError as exc:  # a bench camera gone: say so, go on with the simulator's
-                rig.close()
-                rig = self._fall_back(world, exc)
-                frames = rig.render(snap, k)
-            k += 1
-            if self.recording.sink is not None:
+            frames: Frames | None = None
+            recording = self.recording.sink is not None
+            if recording or not _on_demand(rig) or self.frames_wanted():
+                try:
+                    frames = rig.render(snap, k)
+                except StudioError as exc:  # a bench camera gone: go on with the simulator's
+                    rig.close()
+                    rig = self._fall_back(world, exc)
+                    frames = rig.render(snap, k)
+                k += 1
+                n_fps += 1
+            if recording and frames is not None:
                 tf = tf_frames(world.model, snap, world.slave.tcp_site, world.moving_objects)
                 self.recording.add_frames(t_session_ns, tf, frames)
-            n_fps += 1
             if time.perf_counter() - t_fps >= 1.0:
                 fps = n_fps / (time.perf_counter() - t_fps)
                 t_fps, n_fps = time.perf_counter(), 0
@@ -141,8 +150,14 @@ class SensorThread(threading.Thread):
                     c.show(live)
                 except Exception:  # a page element that fails must not stop the cameras
                     log.exception("live view update failed")
-            self.frames_rendered += 1
+            self.frames_rendered += frames is not None
             shown = generation
             time.sleep(max(0.0, self.period_s - (time.perf_counter() - t0)))
         if rig is not None:
             rig.close()
+
+
+def _on_demand(rig: Any) -> bool:
+    """Whether `rig` renders only when asked (the simulator's), so that a frame nobody needs can
+    be skipped; a bench's cameras stream whether read or not."""
+    return isinstance(rig, SensorRig)

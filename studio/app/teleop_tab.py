@@ -271,9 +271,14 @@ class TeleopTab:
         for s, lo_hi in zip(self.joints, world.model.jnt_range[:7], strict=False):
             s.min, s.max = float(lo_hi[0]), float(lo_hi[1])
 
+    def wants_frames(self) -> bool:
+        """Whether a page shows one of the live panes now (else the views need no rendering)."""
+        return any(self.stream.watched(key) for key, _ in PANES)
+
     def show(self, live: LiveFrame) -> None:
         f = live.frames
-        self.stream.publish({"rgb": f.rgb, "thermal": f.thermal_rgb, "depth": f.depth_rgb})
+        if f is not None:
+            self.stream.publish({"rgb": f.rgb, "thermal": f.thermal_rgb, "depth": f.depth_rgb})
         if live.T_world_target is not None:
             T = live.T_world_target
             self.gizmo.position = T[:3, 3]
@@ -282,8 +287,9 @@ class TeleopTab:
         now = time.monotonic()
         if now - self._legend_t >= LEGEND_EVERY_S:
             self._legend_t = now
-            lo, hi = np.percentile(f.thermal_c[::4, ::4], (0.5, 99.5))
-            self.legends["thermal"].content = legend_html("iron", lo, hi, "°C", "LWIR")
+            if f is not None:
+                lo, hi = np.percentile(f.thermal_c[::4, ::4], (0.5, 99.5))
+                self.legends["thermal"].content = legend_html("iron", lo, hi, "°C", "LWIR")
             st = self.state.get_status()
             self.gripper.label = "Open gripper (G)" if st.gripper_closed else "Close gripper (G)"
             self.clutch.label = f"Clutch: {'engaged' if st.clutch_engaged else 'open'} (C)"

@@ -14,8 +14,12 @@ move it ("teleop", the issue's condition; its figures are the top-level ones):
 - ws_bytes_per_s: websocket payload bytes per second received by the page (viser's messages);
 - pane_bytes_per_s: JPEG bytes per second the pane stream served;
 - rtf: simulated / wall time of the physics thread over the window;
-- sensor_fps: frames the sensor thread rendered per second (server side).
-More windows, the master moving in each: "teleop_3d_off" (the page's "3D view: off" choice),
+- sensor_fps: frames the sensor thread rendered per second (server side);
+- studio_cpu_cores: CPU time of this process (the studio's threads, and the bench's own light
+  ones) per wall second.
+More windows, the master moving in each: "teleop_panes_hidden" (the Train tab shown: no live
+pane in view, so the views are not rendered) and "teleop_panes_hidden_rendered" (the same, the
+views rendered all the same, as the studio did before), "teleop_3d_off" (the page's "3D view: off" choice),
 "teleop_dpr05" (the page opened as `/?fixedDpr=0.5`, viser's fixed device-pixel ratio: a
 quarter of the pixels in each 3D frame, which a software renderer's frame time follows), and
 "teleop_gpu_pipeline" (a Chromium that keeps its GPU pipeline, run in software by SwiftShader,
@@ -149,6 +153,18 @@ def _bench_studio(*, quick: bool) -> dict[str, Any]:
                 mover.start()
                 try:
                     windows["teleop"] = measure(app, page, received, window_s)
+                    # the live panes out of view (another tab): the views are not rendered;
+                    # then rendered all the same, as before 2026-12-22, for the comparison
+                    page.get_by_role("tab", name="Train").click()
+                    time.sleep(1.0)
+                    windows["teleop_panes_hidden"] = measure(app, page, received, window_s)
+                    wanted, app.sensors.frames_wanted = app.sensors.frames_wanted, lambda: True
+                    windows["teleop_panes_hidden_rendered"] = measure(
+                        app, page, received, window_s
+                    )
+                    app.sensors.frames_wanted = wanted
+                    page.get_by_role("tab", name="Teleop").click()
+                    time.sleep(2.0)  # the panes' streams open again
                     app._set_view("off")  # the "3D view: off" choice of the page
                     time.sleep(2.0)
                     windows["teleop_3d_off"] = measure(app, page, received, window_s)
@@ -176,6 +192,8 @@ def _bench_studio(*, quick: bool) -> dict[str, Any]:
     return {
         **windows["teleop"],
         "idle": windows["idle"],
+        "teleop_panes_hidden": windows["teleop_panes_hidden"],
+        "teleop_panes_hidden_rendered": windows["teleop_panes_hidden_rendered"],
         "teleop_3d_off": windows["teleop_3d_off"],
         "teleop_dpr05": windows["teleop_dpr05"],
         "teleop_gpu_pipeline": windows["teleop_gpu_pipeline"],
@@ -310,9 +328,10 @@ def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[s
     served0 = app.panes.bytes_served
     with app.state.lock:
         step0 = app.physics.session.step_index
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     time.sleep(window_s)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0  # the studio's threads (it serves in this process)
     with app.state.lock:
         step1 = app.physics.session.step_index
     view = page.evaluate("() => window.__viewFrames")
@@ -328,5 +347,6 @@ def measure(app: Any, page: Any, received: list[int], window_s: float) -> dict[s
         "pane_bytes_per_s": round((served1 - served0) / wall),
         "rtf": round((step1 - step0) * 1e-3 / wall, 3),
         "sensor_fps": round((frames1 - frames0) / wall, 2),
+        "studio_cpu_cores": round(cpu / wall, 2),
         "window_s": round(wall, 1),
     }

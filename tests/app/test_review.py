@@ -274,10 +274,11 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
     finally:
         _stop_playing(page)
     # wide bounds: on a loaded machine the page sees the scrubber's values in bursts and 1x
-    # fell to 0.48 of real time once (how fast playback keeps up is `safenight bench`'s
-    # figure, not a test's); a speed left at 1x (ratio ~1) or a stalled playback still fails
+    # fell to 0.48 of real time once, 2x / 1x read 3.4 once (how fast playback keeps up is
+    # `safenight bench`'s figure, not a test's); a speed left at 1x (ratio ~1), 4x picked for
+    # 2x (~4) or a stalled playback still fails
     assert 0.3 < at_1x < 1.6, at_1x
-    assert 1.3 < at_2x / at_1x < 3.0, (at_1x, at_2x)
+    assert 1.3 < at_2x / at_1x < 3.7, (at_1x, at_2x)
 
 
 def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(

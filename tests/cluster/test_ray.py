@@ -230,7 +230,9 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     from policy.inference import Policy, checkpoint_paths
     from studio.cluster.training import train_on_ray
 
-    config = preset("tiny", model={"variant": "rgbtd"}, steps=40, log_every=1, checkpoint_every=10)
+    # 200 steps (~3 s): the stop asked for at step 3 must reach the task (polled every POLL_S)
+    # before the run ends, on a loaded machine too
+    config = preset("tiny", model={"variant": "rgbtd"}, steps=200, log_every=1, checkpoint_every=10)
     run_dir, stop, events = tmp_path / "run", threading.Event(), []
 
     def on_event(event: dict) -> None:
@@ -241,7 +243,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     kwargs = {"device": "cpu", "on_event": on_event, "stop": stop}
     train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
     end = events[-1]
-    assert events[0]["event"] == "start" and end["event"] == "stopped" and end["step"] < 40
+    assert events[0]["event"] == "start" and end["event"] == "stopped" and end["step"] < 200
     # every event reached the driver, in order, and the task wrote the same progress file
     lines = (run_dir / "progress.jsonl").read_text().splitlines()
     assert [json.loads(line) for line in lines] == events
@@ -250,21 +252,31 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     stop.clear()
     events.clear()
     killed: list[int] = []
+    first = end["step"]
 
-    def kill_once(event: dict) -> None:  # at its first checkpoint, as a preempted node would
-        events.append(event)
-        if event["event"] == "checkpoint" and not killed:
-            killed.extend(_busy_workers(b"_train_task"))
-            for pid in killed:
-                os.kill(pid, signal.SIGKILL)
+    def kill_at_first_checkpoint() -> None:  # as a preempted node would
+        # watched on disk, not through the driver's events: those arrive every POLL_S, by
+        # when a tiny run may have finished
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not killed:
+            saved = checkpoint_paths(run_dir)
+            if saved and int(saved[-1].stem.split("_")[1]) > first:
+                killed.extend(_busy_workers(b"_train_task"))
+                for pid in killed:
+                    os.kill(pid, signal.SIGKILL)
+                return
+            time.sleep(0.002)
 
-    kwargs["on_event"] = kill_once
+    killer = threading.Thread(target=kill_at_first_checkpoint, daemon=True)
+    killer.start()
+    kwargs["on_event"] = events.append
     path = train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
+    killer.join()
     starts = [e["step"] for e in events if e["event"] == "start"]
     assert killed and starts[0] == end["step"]  # resumed where the stop left it
     saved = [e["step"] for e in events if e["event"] == "checkpoint"]
     assert len(starts) == 2 and starts[1] in saved  # Ray's retry resumed from a checkpoint
-    assert events[-1] == {"event": "done", "step": 40} and path.endswith("step_0000040.pt")
+    assert events[-1] == {"event": "done", "step": 200} and path.endswith("step_0000200.pt")
     assert Policy.load(run_dir).variant == "rgbtd"
 
 
