@@ -17,14 +17,14 @@ move it ("teleop", the issue's condition; its figures are the top-level ones):
 - sensor_fps: frames the sensor thread rendered per second (server side);
 - studio_cpu_cores: CPU time of this process (the studio's threads, and the bench's own light
   ones) per wall second.
-More windows, the master moving in each: "teleop_panes_hidden" (the Train tab shown: no live
-pane in view, so the views are not rendered) and "teleop_panes_hidden_rendered" (the same, the
-views rendered all the same, as the studio did before), "teleop_3d_off" (the page's "3D view: off" choice),
-"teleop_dpr05" (the page opened as `/?fixedDpr=0.5`, viser's fixed device-pixel ratio: a
+More windows, the master moving in each: "teleop_panes_hidden" (the Train tab shown: no live pane in
+view, so the views are not rendered) and "teleop_panes_hidden_rendered" (the same, the views
+rendered all the same, as the studio did before), "teleop_3d_off" (the page's "3D view: off"
+choice), "teleop_dpr05" (the page opened as `/?fixedDpr=0.5`, viser's fixed device-pixel ratio: a
 quarter of the pixels in each 3D frame, which a software renderer's frame time follows), and
 "teleop_gpu_pipeline" (a Chromium that keeps its GPU pipeline, run in software by SwiftShader,
-`--use-angle=swiftshader` instead of `--disable-gpu`: composited as a desktop browser with a
-GPU composites).
+`--use-angle=swiftshader` instead of `--disable-gpu`: composited as a desktop browser with a GPU
+composites).
 Then the Replay tab's side-by-side rollouts (mirror, seed 0, A filter on, B off; a tiny policy
 trained one step on the synthetic source: the time does not depend on what it learned), run
 on the studio's replay code with the 3D view on "replay" (`replay_s`: the bench holds, as it
@@ -159,9 +159,7 @@ def _bench_studio(*, quick: bool) -> dict[str, Any]:
                     time.sleep(1.0)
                     windows["teleop_panes_hidden"] = measure(app, page, received, window_s)
                     wanted, app.sensors.frames_wanted = app.sensors.frames_wanted, lambda: True
-                    windows["teleop_panes_hidden_rendered"] = measure(
-                        app, page, received, window_s
-                    )
+                    windows["teleop_panes_hidden_rendered"] = measure(app, page, received, window_s)
                     app.sensors.frames_wanted = wanted
                     page.get_by_role("tab", name="Teleop").click()
                     time.sleep(2.0)  # the panes' streams open again
