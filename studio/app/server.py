@@ -200,10 +200,12 @@ class StudioServer:
             guard += " · **clutch open** (C engages)"
         if s.nearest_pair:
             guard += f" · nearest obstacle {s.nearest_obstacle_m * 100:.1f} cm ({s.nearest_pair})"
+        # no view is rendered while no pane is in view and nothing records (streaming.py)
+        panes = f"panes {s.pane_fps:4.1f} fps" if s.pane_fps > 0 else "panes not in view"
         return (
             f"**{s.scenario}** / {s.variant} / {s.lighting} — *{s.prompt}* · {task}{guard}  \n"
             f"sim t {s.sim_time_s:7.2f} s · RTF {s.rtf:4.2f} · master {s.master_hz:4.0f} Hz · "
-            f"slave {s.slave_hz:5.0f} Hz · panes {s.pane_fps:4.1f} fps · recording: {rec}"
+            f"slave {s.slave_hz:5.0f} Hz · {panes} · recording: {rec}"
         )
 
     # ---- lifetime ----------------------------------------------------------------------------

@@ -252,6 +252,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     stop.clear()
     events.clear()
     killed: list[int] = []
+    at: list[int] = []  # the step of the checkpoint on disk when the worker was killed
     first = end["step"]
 
     def kill_at_first_checkpoint() -> None:  # as a preempted node would
@@ -261,6 +262,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
         while time.monotonic() < deadline and not killed:
             saved = checkpoint_paths(run_dir)
             if saved and int(saved[-1].stem.split("_")[1]) > first:
+                at.append(int(saved[-1].stem.split("_")[1]))
                 killed.extend(_busy_workers(b"_train_task"))
                 for pid in killed:
                     os.kill(pid, signal.SIGKILL)
@@ -274,8 +276,9 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     killer.join()
     starts = [e["step"] for e in events if e["event"] == "start"]
     assert killed and starts[0] == end["step"]  # resumed where the stop left it
-    saved = [e["step"] for e in events if e["event"] == "checkpoint"]
-    assert len(starts) == 2 and starts[1] in saved  # Ray's retry resumed from a checkpoint
+    # Ray's retry resumed from the checkpoint written just before the kill (whose event the
+    # killed task may not have sent)
+    assert len(starts) == 2 and starts[1] == at[0]
     assert events[-1] == {"event": "done", "step": 200} and path.endswith("step_0000200.pt")
     assert Policy.load(run_dir).variant == "rgbtd"
 
