@@ -1,9 +1,11 @@
-"""Backends for the real bench (issue 29, in part): the cameras.
+"""Backends for the real bench (issue 29, in part).
 
 `tc001` reads a Topdon TC001 LWIR camera through OpenCV's V4L2 capture, `realsense` an Intel
 RealSense RGB-D camera through pyrealsense2, and `rig` hands their frames to the recorder on the
-same topics the simulator's sensors use. Not yet: the Franka arms (pylibfranka), a bench file and
-the seams that let `TeleopSession` and the rollout run on them (docs/hardware.md).
+same topics the simulator's sensors use; `bench` reads the bench file that says which backend
+fills each seam; `franka` and `franka_leader` hold the Franka slave's 1 kHz loop, the master's
+500 Hz reader and the hand; `safety` builds the safety filter on the bench file's `[workcell]`.
+Not yet: the seams that let `TeleopSession` and the rollout run on the arms (docs/hardware.md).
 """
 
 from studio.errors import StudioError

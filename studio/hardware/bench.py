@@ -16,19 +16,26 @@
     device = "/dev/video2"             # or its index
     T_world_camera = [[...], ...]
 
-A missing table is the simulator. Every mistake is one line naming the key and what it accepts.
+    [workcell]                         # the safety filter's obstacles on a real bench
+    end_effector = "gripper"           # studio/hardware/workcell_file.py has the reference
+    [[workcell.box]]
+    ...
+
+A missing camera or arm table is the simulator. Every mistake is one line naming the key and
+what it accepts.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import tomllib
 
 from studio.hardware import HardwareError
+from studio.hardware.toml_fields import choice, keys, pose, whole
+from studio.hardware.workcell_file import WorkcellSpec, parse_workcell
 
 ARM_BACKENDS = ("sim", "franka")
 RGBD_BACKENDS = ("sim", "realsense", "realsense-synthetic")
@@ -61,42 +68,7 @@ class BenchConfig:
     arm: str = "sim"
     rgbd: RgbdSpec = field(default_factory=RgbdSpec)
     thermal: ThermalSpec = field(default_factory=ThermalSpec)
-
-
-def _choice(where: str, value: Any, accepted: tuple[str, ...]) -> str:
-    if value not in accepted:
-        raise HardwareError(f"{where} = {value!r}; accepted: {', '.join(accepted)}")
-    return str(value)
-
-
-def _keys(where: str, table: dict[str, Any], accepted: set[str]) -> None:
-    unknown = sorted(set(table) - accepted)
-    if unknown:
-        raise HardwareError(
-            f"unknown key {where}.{unknown[0]}; accepted: {', '.join(sorted(accepted))}"
-        )
-
-
-def _int(where: str, value: Any, lo: int, hi: int) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
-        raise HardwareError(f"{where} = {value!r}; accepted: a whole number in [{lo}, {hi}]")
-    return value
-
-
-def _pose(where: str, value: Any) -> np.ndarray | None:
-    if value is None:
-        return None
-    try:
-        T = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        T = np.zeros(0)
-    ok = T.shape == (4, 4) and np.all(np.isfinite(T)) and np.allclose(T[3], (0, 0, 0, 1))
-    if ok:
-        R = T[:3, :3]
-        ok = bool(np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
-    if not ok:
-        raise HardwareError(f"{where}: accepted: a 4x4 rigid transform (rows of 4 numbers) [m]")
-    return T
+    workcell: WorkcellSpec | None = None  # the real bench's obstacles (the filter's, on hardware)
 
 
 def parse(text: str, path: Path | None = None) -> BenchConfig:
@@ -106,29 +78,29 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise HardwareError(f"{where} is not valid TOML: {e}") from None
-    _keys("", doc, {"arm", "cameras"})
+    keys("", doc, {"arm", "cameras", "workcell"})
     arm = doc.get("arm", {})
-    _keys("arm", arm, {"backend"})
-    arm_backend = _choice("arm.backend", arm.get("backend", "sim"), ARM_BACKENDS)
+    keys("arm", arm, {"backend"})
+    arm_backend = choice("arm.backend", arm.get("backend", "sim"), ARM_BACKENDS)
     if arm_backend == "franka":
         raise HardwareError(
             "arm.backend = 'franka' is not yet supported by the studio (studio/hardware/franka.py "
             "has the slave loop; the seams are docs/hardware.md's next step); accepted now: sim"
         )
     cams = doc.get("cameras", {})
-    _keys("cameras", cams, {"rgbd", "thermal"})
+    keys("cameras", cams, {"rgbd", "thermal"})
     r = cams.get("rgbd", {})
-    _keys("cameras.rgbd", r, _RGBD_KEYS)
+    keys("cameras.rgbd", r, _RGBD_KEYS)
     rgbd = RgbdSpec(
-        backend=_choice("cameras.rgbd.backend", r.get("backend", "sim"), RGBD_BACKENDS),
+        backend=choice("cameras.rgbd.backend", r.get("backend", "sim"), RGBD_BACKENDS),
         serial=None if r.get("serial") is None else str(r["serial"]),
-        width=_int("cameras.rgbd.width", r.get("width", 640), 16, 4096),
-        height=_int("cameras.rgbd.height", r.get("height", 480), 16, 4096),
-        fps=_int("cameras.rgbd.fps", r.get("fps", 30), 1, 300),
-        T_world_camera=_pose("cameras.rgbd.T_world_camera", r.get("T_world_camera")),
+        width=whole("cameras.rgbd.width", r.get("width", 640), 16, 4096),
+        height=whole("cameras.rgbd.height", r.get("height", 480), 16, 4096),
+        fps=whole("cameras.rgbd.fps", r.get("fps", 30), 1, 300),
+        T_world_camera=pose("cameras.rgbd.T_world_camera", r.get("T_world_camera")),
     )
     t = cams.get("thermal", {})
-    _keys("cameras.thermal", t, _THERMAL_KEYS)
+    keys("cameras.thermal", t, _THERMAL_KEYS)
     device = t.get("device", 0)
     if not isinstance(device, str | int) or isinstance(device, bool):
         raise HardwareError(
@@ -138,12 +110,15 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     if not isinstance(fps, int | float) or isinstance(fps, bool) or not 1 <= fps <= 100:
         raise HardwareError(f"cameras.thermal.fps = {fps!r}; accepted: a number in [1, 100]")
     thermal = ThermalSpec(
-        backend=_choice("cameras.thermal.backend", t.get("backend", "sim"), THERMAL_BACKENDS),
+        backend=choice("cameras.thermal.backend", t.get("backend", "sim"), THERMAL_BACKENDS),
         device=device,
         fps=float(fps),
-        T_world_camera=_pose("cameras.thermal.T_world_camera", t.get("T_world_camera")),
+        T_world_camera=pose("cameras.thermal.T_world_camera", t.get("T_world_camera")),
     )
-    return BenchConfig(path, arm_backend, rgbd, thermal)
+    cell = None
+    if "workcell" in doc:
+        cell = parse_workcell(doc["workcell"], path.parent if path else None)
+    return BenchConfig(path, arm_backend, rgbd, thermal, cell)
 
 
 def load(path: str | Path) -> BenchConfig:

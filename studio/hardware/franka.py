@@ -8,10 +8,12 @@ never jumps. libfranka's own limits, rate limiter and reflexes stay on. A reflex
 error ends the loop through libfranka's recovery (`automatic_error_recovery`), reported in one
 line; so does a lost connection.
 
-The master read in guiding mode and the Franka Hand are `studio.hardware.franka_leader`'s. Not
-yet: the seams through which `TeleopSession` and the rollout would drive these
-(docs/hardware.md). None of this has run against a robot here: the loop's logic is tested on
-RobotState-shaped inputs, the connection on an address with no robot behind it.
+The master read in guiding mode and the Franka Hand are `studio.hardware.franka_leader`'s. With the
+bench's safety filter (`studio.hardware.safety`), each master reading becomes the filter's safe
+reference before the bridge, as in the simulated session. Not yet: the seams through which
+`TeleopSession` and the rollout would drive these (docs/hardware.md). None of this has run against a
+robot here: the loop's logic is tested on RobotState-shaped inputs, the connection on an address
+with no robot behind it.
 """
 
 from __future__ import annotations
@@ -24,8 +26,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from policy.safety.filter import SafetyFilter
 from studio.hardware import HardwareError
 from studio.teleop.bridge import MasterSlaveBridge
+from studio.teleop.reference import SafeReference
 
 logger = logging.getLogger(__name__)
 
@@ -51,11 +55,16 @@ class SlaveLoop:
     thread). Starts at the robot's measured joints; a reading that is not 7 finite numbers is
     refused, so the slave holds rather than moves on garbage."""
 
-    def __init__(self, q_measured: Any, *, stale_after: int = 100) -> None:
+    def __init__(
+        self, q_measured: Any, *, stale_after: int = 100, safety: SafetyFilter | None = None
+    ) -> None:
         q0 = np.asarray(q_measured, dtype=float)
         if q0.shape != (N_JOINTS,) or not np.all(np.isfinite(q0)):
             raise HardwareError(f"the slave's measured joints must be 7 finite numbers, got {q0}")
         self._bridge = MasterSlaveBridge(q0)
+        # with a filter (`studio.hardware.safety.bench_filter`) each reading becomes its safe
+        # reference on the reading's thread, so the 1 kHz callback never waits on a QP
+        self.reference = None if safety is None else SafeReference(safety, q0)
         self._lock = threading.Lock()
         self._pending: np.ndarray | None = None
         self._since = 0
@@ -64,11 +73,14 @@ class SlaveLoop:
         self.stop_requested = False
 
     def push_master(self, q_master: Any) -> bool:
-        """A master reading (500 Hz) [rad]; False (ignored) unless 7 finite numbers."""
+        """A master reading (500 Hz) [rad]; False (ignored) unless 7 finite numbers. Call it
+        from one thread (the leader's)."""
         q = np.asarray(q_master, dtype=float)
         if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
             logger.warning("master reading refused: %s", q)
             return False
+        if self.reference is not None:
+            q = self.reference.command(q)
         with self._lock:
             self._pending = q.copy()
         return True

@@ -230,9 +230,9 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     from policy.inference import Policy, checkpoint_paths
     from studio.cluster.training import train_on_ray
 
-    # 200 steps (~3 s): the stop asked for at step 3 must reach the task (polled every POLL_S)
-    # before the run ends, on a loaded machine too
-    config = preset("tiny", model={"variant": "rgbtd"}, steps=200, log_every=1, checkpoint_every=10)
+    # 100 steps (1.5 s here, alone): the stop asked for at step 3 reaches the task (each side
+    # polls every POLL_S) before the run ends, also on a loaded machine
+    config = preset("tiny", model={"variant": "rgbtd"}, steps=100, log_every=1, checkpoint_every=10)
     run_dir, stop, events = tmp_path / "run", threading.Event(), []
 
     def on_event(event: dict) -> None:
@@ -243,7 +243,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     kwargs = {"device": "cpu", "on_event": on_event, "stop": stop}
     train_on_ray("auto", config, "synthetic:2", run_dir, **kwargs)
     end = events[-1]
-    assert events[0]["event"] == "start" and end["event"] == "stopped" and end["step"] < 200
+    assert events[0]["event"] == "start" and end["event"] == "stopped" and end["step"] < 100
     # every event reached the driver, in order, and the task wrote the same progress file
     lines = (run_dir / "progress.jsonl").read_text().splitlines()
     assert [json.loads(line) for line in lines] == events
@@ -279,7 +279,7 @@ def test_training_on_ray_streams_its_progress_stops_resumes_and_survives_a_kill(
     # Ray's retry resumed from the checkpoint written just before the kill (whose event the
     # killed task may not have sent)
     assert len(starts) == 2 and starts[1] == at[0]
-    assert events[-1] == {"event": "done", "step": 200} and path.endswith("step_0000200.pt")
+    assert events[-1] == {"event": "done", "step": 100} and path.endswith("step_0000100.pt")
     assert Policy.load(run_dir).variant == "rgbtd"
 
 
