@@ -2,7 +2,7 @@
 
 Starts the studio in this process (a temporary data directory, a free port, hot_cold), opens
 the page in Debian's Chromium through Playwright (headless, `--disable-gpu`: software WebGL and
-compositing, the issue's client; a 1400 x 1800 window, so that the three live panes are in
+compositing, the issue's client; a 1400 x 2200 window, so that the three live panes are in
 view, as a pane streams only then), and measures over windows, one with the bench still ("idle")
 and one while the master's target moves along a 4 cm circle at 0.5 Hz as a gizmo drag would
 move it ("teleop", the issue's condition; its figures are the top-level ones):
@@ -54,7 +54,7 @@ from studio.errors import StudioError
 CHROMIUM = "/usr/bin/chromium"
 LIVE_PANES = ("rgb", "thermal", "depth")  # the Teleop tab's panes on the pane stream
 # Tall enough for the three live panes to be in view at once: a pane streams only while in view.
-VIEWPORT = {"width": 1400, "height": 1800}
+VIEWPORT = {"width": 1400, "height": 2200}  # tall enough for the lowest live pane (depth)
 ARGS = [
     "--headless",
     "--no-sandbox",
