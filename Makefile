@@ -4,13 +4,14 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.setup-stamp
 BYTECODE := $(VENV)/.bytecode-stamp
+READERS := .venv-readers/.setup-stamp
 TORCH   := torch==2.13.0
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup system studio test lint typecheck pytest bench clean
 
-setup: $(STAMP) $(BYTECODE) system
+setup: $(STAMP) $(BYTECODE) $(READERS) system
 
 # The Python packages: uv where it installs, else pip (scripts/install_python.sh). Re-run only
 # when the project's dependencies change.
@@ -26,7 +27,13 @@ $(BYTECODE): $(STAMP) scripts/write_bytecode.py
 	@env -u PYTHONDONTWRITEBYTECODE $(BIN)/python scripts/write_bytecode.py
 	@touch $(BYTECODE)
 
-# Mesa's EGL and Chromium (apt; nothing to do when present).
+# LeRobot's own dataset readers, which the tests read the exports with, in an environment of
+# their own (scripts/install_readers.sh says why).
+$(READERS): $(STAMP) scripts/install_readers.sh
+	@bash scripts/install_readers.sh $(BIN) .venv-readers
+	@touch $(READERS)
+
+# Mesa's EGL, Chromium and ffmpeg (apt; nothing to do when present).
 system:
 	@bash scripts/setup_system.sh
 
@@ -45,13 +52,13 @@ pytest: setup
 	$(BIN)/pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # The system packages install while the Python ones do; lint and the type check run beside the
-# bytecode step (one core each); then the tests.
+# bytecode step and the readers' environment; then the tests.
 test:
-	@$(MAKE) --no-print-directory -j3 lint typecheck $(BYTECODE) system
+	@$(MAKE) --no-print-directory -j3 lint typecheck $(BYTECODE) $(READERS) system
 	@$(MAKE) --no-print-directory pytest
 
 bench: setup
 	$(BIN)/safenight bench sim --json
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) .venv-readers build *.egg-info
