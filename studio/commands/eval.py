@@ -7,6 +7,7 @@ pipeline `reproduce.py`.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from collections import Counter
 from dataclasses import replace
@@ -62,7 +63,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--runs",
         metavar="RUNS_DIR",
-        help="RUNS_DIR/[<scenario>/]<variant>/ (optional with --oracle)",
+        help="RUNS_DIR/[<scenario>/]<variant>/ (optional with --oracle; without either, "
+        "--report-only reports every recorded trial of the chosen cells)",
     )
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="trials.jsonl + results.*")
     p.add_argument("--trials", type=int, default=None, help="N per cell (default: the paper's)")
@@ -167,8 +169,11 @@ def run_sweep(args: argparse.Namespace) -> int:
 
     check_jobs(args)
     if args.runs is None and not args.oracle:
+        if args.report_only:
+            return _report_recorded(args)
         raise StudioError(
-            "eval-sweep needs --runs RUNS_DIR (or --oracle for the ceiling rows alone)"
+            "eval-sweep needs --runs RUNS_DIR (or --oracle for the ceiling rows alone, or "
+            "--report-only to report the recorded trials)"
         )
     runs = (discover_runs(args.runs) if args.runs else []) + ([oracle_run()] if args.oracle else [])
     tasks = plan(
@@ -235,4 +240,43 @@ def run_sweep(args: argparse.Namespace) -> int:
             f"{summary['cells']} cells, {len(tasks)} trials ({resumed} resumed) -> "
             f"{out / 'results.md'}"
         )
+    return 0
+
+
+def _report_recorded(args: argparse.Namespace) -> int:
+    """`--report-only` without runs: the report of every trial recorded in OUT/trials.jsonl in
+    the chosen cells, its runs named from the records (the run folders need not exist any
+    more: a committed trials file rebuilds its report)."""
+    from studio.eval.report import write_report
+    from studio.eval.sweep import TRIALS_FILE, RunRef, describe_run, read_trials
+
+    out = Path(args.out)
+    cells = (set(args.cases), set(args.lightings), set(args.filters))
+    records = [
+        r
+        for r in read_trials(out / TRIALS_FILE).values()
+        if (r["case"], r["lighting"], r["filter"]) in itertools.product(*cells)
+    ]
+    if not records:
+        raise StudioError(
+            f"no recorded trials of cases {args.cases}, lightings {args.lightings} and filters "
+            f"{args.filters} in {str(out / TRIALS_FILE)!r}"
+        )
+    refs = {(r["run"], r["variant"], r["checkpoint"]): None for r in records}
+    per_cell = Counter((r["case"], r["lighting"], r["filter"], r["variant"]) for r in records)
+    meta = {
+        "command": command_line(),
+        "trials_per_cell": f"{min(per_cell.values())}-{max(per_cell.values())}, as recorded"
+        if min(per_cell.values()) != max(per_cell.values())
+        else f"{min(per_cell.values())}, as recorded",
+        "seed": min(r["seed"] for r in records),
+        "runs": "; ".join(describe_run(RunRef(p, v, None, c)) for p, v, c in refs),
+        "note": args.note,
+    }
+    doc = write_report(records, out, meta)
+    write_docs(args.docs, out)
+    if args.json:
+        print(json.dumps({"out": str(out), "cells": len(doc["cells"]), "trials": len(records)}))
+    else:
+        print(f"{len(doc['cells'])} cells, {len(records)} recorded trials -> {out / 'results.md'}")
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import cv2
 import pytest
@@ -193,6 +194,35 @@ def test_a_sweep_of_two_checkpoints_writes_a_well_formed_report_and_resumes(runs
     assert (part["ran"], part["missing"], part["cells"]) == (0, 32, 32)
     assert "reported part-way: 32 of 96" in (tmp_path / "results.md").read_text()
     assert len((tmp_path / TRIALS_FILE).read_text().splitlines()) == 64
+
+
+def test_recorded_trials_alone_rebuild_their_report(tmp_path, capsys):
+    """A committed trials file (docs/results/) reports again with none of its run folders."""
+    src = Path(__file__).resolve().parents[2] / "docs/results/buried_2026-12-22.trials.jsonl"
+    (tmp_path / TRIALS_FILE).write_text(src.read_text())
+    chosen = [r for r in read_trials(tmp_path / TRIALS_FILE).values() if r["filter"] == "on"]
+    argv = ["eval-sweep", "--out", str(tmp_path), "--cases", "buried", "--filters", "on"]
+    assert main([*argv, "--report-only", "--json"]) == 0
+    reported = json.loads(capsys.readouterr().out)["trials"]
+    assert reported == len(chosen) == 200  # 5 variants (the oracle too) x 2 lightings x 20
+    cells = json.loads((tmp_path / "results.json").read_text())["cells"]
+    assert len(cells) == 10 and {c["filter"] for c in cells} == {"on"}
+    for cell in cells:
+        mine = [
+            r
+            for r in chosen
+            if (r["lighting"], r["variant"]) == (cell["lighting"], cell["variant"])
+        ]
+        assert cell["trials"] == len(mine) == 20
+        assert cell["successes"] == sum(r["success"] for r in mine)
+        assert cell["violations"] == sum(r["violations"] > 0 for r in mine)
+    named = "/work/runs/buried/runs/buried/rgbt (step_0001500.pt)"  # from the records
+    assert named in (tmp_path / "results.md").read_text()
+
+    assert main(["eval-sweep", "--out", str(tmp_path), "--cases", "hot_cold", "--report-only"]) == 2
+    assert "no recorded trials of cases ['hot_cold']" in capsys.readouterr().err
+    assert main(argv) == 2  # without runs, only a report of what was recorded
+    assert "--report-only to report the recorded trials" in capsys.readouterr().err
 
 
 def test_a_killed_sweep_resumes_where_it_stopped_and_workers_run_in_parallel(runs, tmp_path):
