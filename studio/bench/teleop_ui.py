@@ -128,6 +128,7 @@ class KeyboardPerson:
     def __init__(self, page: Any, *, timeout_s: float = 120.0) -> None:
         self.page, self.timeout_s = page, timeout_s
         self.rtf = 1.0  # the bench's real-time factor, as the status bar gives it
+        self.press_s: list[float] = []  # wall seconds each key press took to reach the page
 
     def read_rtf(self) -> float:
         """The status bar's real-time factor: a person sees the bench run slow and slows down
@@ -204,6 +205,7 @@ class KeyboardPerson:
         for _ in range(m.presses):
             t0 = time.monotonic()
             self.page.keyboard.press(m.key)  # returns once the page has taken the key
+            self.press_s.append(time.monotonic() - t0)
             if m.key not in JOG_STEPS_MM:  # a step key is pressed once, then the jog key
                 time.sleep(max(0.0, PRESS_S / self.rtf - (time.monotonic() - t0)))
         if settle:
@@ -250,6 +252,7 @@ def episode(person: KeyboardPerson, data: Path, seed: int) -> dict[str, Any]:
     from studio.teleop.scripted import expert_for
 
     shown = person.reset(seed)
+    person.press_s.clear()
     world = world_of(seed, shown)
     moves = key_plan(world)
     t0, s0 = time.monotonic(), person.sim_time_s()
@@ -269,6 +272,7 @@ def episode(person: KeyboardPerson, data: Path, seed: int) -> dict[str, Any]:
         "expert_s": expert_for(world).duration_s,
         "presses": sum(m.presses for m in moves if m.key not in JOG_STEPS_MM),
         "rtf": person.rtf,
+        "press_ms": 1e3 * statistics.median(person.press_s) if person.press_s else 0.0,
     }
 
 
@@ -338,6 +342,7 @@ def _bench(seeds: tuple[int, ...]) -> dict[str, Any]:
             "sim_over_expert": med["sim_s"] / med["expert_s"],
             "median_presses": statistics.median(r["presses"] for r in runs),
             "median_rtf": statistics.median(r["rtf"] for r in runs),
+            "median_press_ms": statistics.median(r["press_ms"] for r in runs),
             "failed_seeds": [r["seed"] for r in runs if not r["success"]],
         }
     return {
@@ -348,5 +353,6 @@ def _bench(seeds: tuple[int, ...]) -> dict[str, Any]:
         "targets": {"successes": ">= 9/10 per task", "time": "median episode <= 2x the expert's"},
         "seeds": list(seeds),
         "rtf_note": "episode_s is the saved episode's simulated length; wall_s and sim_s run from "
-        "Record to saved, wall_s at the machine's real-time factor",
+        "Record to saved, wall_s at the machine's real-time factor; press_ms: wall time of one "
+        "key press until the page took it (bench teleop-keys replays the plan at such intervals)",
     }

@@ -17,6 +17,7 @@ BENCHES: dict[str, str] = {
     "safety": "studio.eval.adversarial:bench_safety",
     "teleop": "studio.bench.teleop:bench_teleop",
     "teleop-ui": "studio.bench.teleop_ui:bench_teleop_ui",
+    "teleop-keys": "studio.bench.key_replay:bench_key_replay",
     "record": "studio.bench.record:bench_record",
     "policy": "studio.bench.policy:bench_policy",
     "studio": "studio.bench.studio:bench_studio",
