@@ -31,6 +31,7 @@ from studio.sim.guard import scenario_filter
 from studio.sim.scene import World, WorldConfig
 from studio.sim.sensors import CameraModel
 from studio.teleop.errors import TeleopError
+from studio.teleop.leader import Leader
 from studio.teleop.rates import POLICY_EVERY
 from studio.teleop.session import TeleopSession
 
@@ -41,12 +42,20 @@ HOLD_POLL_S = 0.02  # while held: how often requests are looked at [s]
 
 
 class PhysicsThread(threading.Thread):
-    def __init__(self, state: StudioState, config: WorldConfig, recording: LiveRecording):
+    def __init__(
+        self,
+        state: StudioState,
+        config: WorldConfig,
+        recording: LiveRecording,
+        leader: Leader | None = None,
+    ):
+        """`leader`: a real master (studio.teleop.leader); default the simulator's."""
         super().__init__(name="physics", daemon=True)
         self.state = state
         self.recording = recording
+        self.leader = leader
         self.world = World(config)
-        self.session = TeleopSession(self.world)
+        self.session = TeleopSession(self.world, leader=leader)
         self.generation = 0
         self.cameras: Mapping[str, CameraModel] | None = None  # set by the sensor thread
         self._record_pending: str | None = None
@@ -62,7 +71,13 @@ class PhysicsThread(threading.Thread):
     # ---- requests ----------------------------------------------------------------------------
     def _apply(self, req: Requests) -> None:
         if req.takeover is not None:
-            self._take_over(req.takeover)
+            if self.leader is None:
+                self._take_over(req.takeover)
+            else:  # the slave would start at the rollout's pose, the master is elsewhere
+                self.state.notify(
+                    "Take over refused",
+                    "a real master drives the slave: take over needs the simulated master",
+                )
         if req.world is not None:
             self.recording.end(keep=True, success=self.world.success())
             try:
@@ -75,6 +90,7 @@ class PhysicsThread(threading.Thread):
                 self._install(world)
         s = self.session
         self._clutch(req)
+        self._by_hand(req)
         try:
             if req.joints_rad is not None:
                 s.master.set_joints(req.joints_rad)
@@ -114,7 +130,7 @@ class PhysicsThread(threading.Thread):
 
     def _install(self, world: World, start_q: np.ndarray | None = None) -> None:
         """`world` on the bench, a new session on it (from `start_q`, default home)."""
-        self.world, self.session = world, TeleopSession(world, start_q=start_q)
+        self.world, self.session = world, TeleopSession(world, start_q=start_q, leader=self.leader)
         self.session.set_filter(self._filter_on)
         self.generation += 1
         self.cameras = None  # the sensor thread calibrates the new world's cameras
@@ -133,6 +149,15 @@ class PhysicsThread(threading.Thread):
             req.T_base_target = req.jog_world_m = req.jog_rot_world_rad = None
             self.state.notify("Clutch open", "the inputs do not move the arm: press C to engage")
             self.state.master_target_version += 1  # the gizmo back on the held target
+
+    def _by_hand(self, req: Requests) -> None:
+        """With a real master, drop the requests that would move the simulator's master."""
+        moves = (req.T_base_target, req.jog_world_m, req.jog_rot_world_rad, req.joints_rad)
+        if self.session.leader.steerable or all(m is None for m in moves):
+            return
+        req.T_base_target = req.jog_world_m = req.jog_rot_world_rad = req.joints_rad = None
+        self.state.notify("Master moved by hand", "a real master arm drives the slave: guide it")
+        self.state.master_target_version += 1  # the gizmo back on the master
 
     def _record(self) -> None:
         what = self._record_pending

@@ -8,9 +8,13 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from studio.commands.recording_option import add_raw_every
+
+if TYPE_CHECKING:
+    from studio.hardware.bench import MasterSpec
+    from studio.hardware.franka_leader import FrankaLeader
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
@@ -31,8 +35,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--bench",
         default=None,
-        help="bench description file (TOML, docs/hardware.md): real or synthetic cameras in "
-        "place of the simulator's (default: all simulated)",
+        help="bench description file (TOML, docs/hardware.md): real or synthetic cameras, and a "
+        "real master arm, in place of the simulator's (default: all simulated)",
     )
     add_raw_every(p)
     p.set_defaults(func=run)
@@ -59,11 +63,13 @@ def run(args: argparse.Namespace) -> int:
     from studio.sim.scene import WorldConfig
 
     scenario_class(args.scenario)
-    bench = None
+    bench, leader = None, None
     if args.bench is not None:
         from studio.hardware.bench import load
 
         bench = load(args.bench)
+        if bench.master.backend == "franka":
+            leader = _real_master(bench.master)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.host not in LOCAL_HOSTS:
         print(
@@ -80,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         pane_port=args.pane_port,
         bench=bench,
         recorder=RecorderConfig(raw_every=args.raw_every),
+        leader=leader,
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "
@@ -93,4 +100,18 @@ def run(args: argparse.Namespace) -> int:
         app.serve_forever()
     except KeyboardInterrupt:
         print("stopping: saving any open recording", flush=True)
+    finally:
+        if leader is not None:
+            leader.stop()
     return 0
+
+
+def _real_master(spec: MasterSpec) -> FrankaLeader:
+    """The bench's master Franka, read while a person guides it (one line if it cannot be)."""
+    from studio.hardware.franka import connect
+    from studio.hardware.franka_leader import FrankaLeader
+
+    assert spec.ip is not None  # the bench file requires it for a franka master
+    # reading needs no real-time kernel (only a control loop does: the slave's)
+    robot = connect(spec.ip, timeout_s=spec.connect_timeout_s, realtime=False)
+    return FrankaLeader(robot, rate_hz=spec.rate_hz).start()

@@ -1,7 +1,13 @@
 """The bench description file (TOML): which backend fills each seam.
 
     [arm]
-    backend = "sim"                    # "franka": not yet
+    backend = "sim"                    # the slave; "franka": not yet
+
+    [master]                           # the master arm (the simulator's IK-driven one if absent)
+    backend = "franka"                 # "sim"; "franka": a real master guided by hand drives
+    ip = "172.16.0.3"                  #   the simulated slave
+    rate_hz = 500                      # optional: read rate
+    connect_timeout_s = 5              # optional
 
     [cameras.rgbd]                     # the RGB + depth views
     backend = "realsense"              # "realsense-synthetic", "sim"
@@ -29,6 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import tomllib
@@ -38,6 +45,8 @@ from studio.hardware.toml_fields import choice, keys, pose, whole
 from studio.hardware.workcell_file import WorkcellSpec, parse_workcell
 
 ARM_BACKENDS = ("sim", "franka")
+MASTER_BACKENDS = ("sim", "franka")
+_MASTER_KEYS = {"backend", "ip", "rate_hz", "connect_timeout_s"}
 RGBD_BACKENDS = ("sim", "realsense", "realsense-synthetic")
 THERMAL_BACKENDS = ("sim", "tc001", "tc001-synthetic")
 _RGBD_KEYS = {"backend", "serial", "width", "height", "fps", "T_world_camera"}
@@ -63,9 +72,18 @@ class ThermalSpec:
 
 
 @dataclass(frozen=True)
+class MasterSpec:
+    backend: str = "sim"
+    ip: str | None = None
+    rate_hz: int = 500
+    connect_timeout_s: float = 5.0
+
+
+@dataclass(frozen=True)
 class BenchConfig:
     path: Path | None = None
     arm: str = "sim"
+    master: MasterSpec = field(default_factory=MasterSpec)
     rgbd: RgbdSpec = field(default_factory=RgbdSpec)
     thermal: ThermalSpec = field(default_factory=ThermalSpec)
     workcell: WorkcellSpec | None = None  # the real bench's obstacles (the filter's, on hardware)
@@ -78,7 +96,7 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise HardwareError(f"{where} is not valid TOML: {e}") from None
-    keys("", doc, {"arm", "cameras", "workcell"})
+    keys("", doc, {"arm", "master", "cameras", "workcell"})
     arm = doc.get("arm", {})
     keys("arm", arm, {"backend"})
     arm_backend = choice("arm.backend", arm.get("backend", "sim"), ARM_BACKENDS)
@@ -87,6 +105,7 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
             "arm.backend = 'franka' is not yet supported by the studio (studio/hardware/franka.py "
             "has the slave loop; the seams are docs/hardware.md's next step); accepted now: sim"
         )
+    master = _master(doc.get("master", {}))
     cams = doc.get("cameras", {})
     keys("cameras", cams, {"rgbd", "thermal"})
     r = cams.get("rgbd", {})
@@ -118,7 +137,28 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     cell = None
     if "workcell" in doc:
         cell = parse_workcell(doc["workcell"], path.parent if path else None)
-    return BenchConfig(path, arm_backend, rgbd, thermal, cell)
+    return BenchConfig(path, arm_backend, master, rgbd, thermal, cell)
+
+
+def _master(m: Any) -> MasterSpec:
+    if not isinstance(m, dict):
+        raise HardwareError(f"master = {m!r}; accepted: a [master] table")
+    keys("master", m, _MASTER_KEYS)
+    backend = choice("master.backend", m.get("backend", "sim"), MASTER_BACKENDS)
+    ip = m.get("ip")
+    if backend == "franka" and (not isinstance(ip, str) or not ip.strip()):
+        raise HardwareError(f"master.ip = {ip!r}; accepted: the master Franka's address, a string")
+    timeout = m.get("connect_timeout_s", 5.0)
+    if not isinstance(timeout, int | float) or isinstance(timeout, bool) or not 0 < timeout <= 60:
+        raise HardwareError(
+            f"master.connect_timeout_s = {timeout!r}; accepted: a number of seconds in (0, 60]"
+        )
+    return MasterSpec(
+        backend=backend,
+        ip=None if ip is None else str(ip),
+        rate_hz=whole("master.rate_hz", m.get("rate_hz", 500), 100, 1000),
+        connect_timeout_s=float(timeout),
+    )
 
 
 def load(path: str | Path) -> BenchConfig:

@@ -13,8 +13,10 @@ command first: a close while opening waits for the opening to end, and commands 
 dropped. Closing is a grasp to width 0 with tolerances that accept any object between the
 fingers; a grasp that finds nothing is logged, not raised.
 
-Not yet: either one behind the studio's arm seam (docs/hardware.md). Tested here against stand-ins
-with pylibfranka's method names and on an address with nothing behind it.
+`FrankaLeader` puts the master behind the session's leader seam (studio.teleop.leader), so a real
+master drives the simulated slave (bench file `[master]`). Not yet: the slave and the hand behind
+the studio's arm seam (docs/hardware.md). Tested here against stand-ins with pylibfranka's method
+names and on an address with nothing behind it.
 """
 
 from __future__ import annotations
@@ -101,6 +103,49 @@ class LeaderReader:
                 due = self.clock()
             else:
                 self._stop.wait(wait_ns / 1e9)
+
+
+class FrankaLeader:
+    """A real master as the session's `Leader` (studio.teleop.leader): each period, the newest
+    reading of its `LeaderReader`; the last one again while none is new (the slave holds). The
+    page's inputs do not move it: a person guides it by hand."""
+
+    steerable = False
+
+    def __init__(self, robot: Any, *, rate_hz: float = 500.0) -> None:
+        self._lock = threading.Lock()
+        self._q: np.ndarray | None = None
+        self.reader = LeaderReader(robot, self._keep, rate_hz=rate_hz)
+
+    def _keep(self, t_ns: int, q: np.ndarray) -> None:
+        with self._lock:
+            self._q = q
+
+    def start(self, *, timeout_s: float = 2.0) -> FrankaLeader:
+        """Start reading; returns once the first reading has come, else one line."""
+        self.reader.start()
+        deadline = time.monotonic() + timeout_s
+        while self._newest() is None:
+            if self.reader.error or not self.reader.running:
+                raise HardwareError(self.reader.error or "the master's reader stopped")
+            if time.monotonic() > deadline:
+                self.reader.stop()
+                raise HardwareError(f"no reading from the master within {timeout_s:g} s")
+            time.sleep(0.002)
+        return self
+
+    def _newest(self) -> np.ndarray | None:
+        with self._lock:
+            return self._q
+
+    def step(self) -> np.ndarray:
+        q = self._newest()
+        if q is None:
+            raise HardwareError("the master has given no reading yet: start() it first")
+        return q.copy()
+
+    def stop(self) -> ReaderStats:
+        return self.reader.stop()
 
 
 def connect_hand(ip: str, *, timeout_s: float = 5.0) -> Any:

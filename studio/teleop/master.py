@@ -34,7 +34,10 @@ def _kinematic_model(ee: EndEffector) -> mujoco.MjModel:
 
 
 class MasterFollower:
-    """IK of the master arm in its own base frame (`T_base_tcp` targets)."""
+    """IK of the master arm in its own base frame (`T_base_tcp` targets); the simulator's
+    `Leader` (studio.teleop.leader)."""
+
+    steerable = True  # the page's inputs set its target
 
     def __init__(self, ee: EndEffector, home_q: np.ndarray, *, solver: str = "daqp"):
         self.ee = ee

@@ -1,7 +1,8 @@
 """One teleoperation session: the 1 ms loop of the master -> slave pipeline.
 
 Per physics step (1 ms of simulated time, the clock):
-  every 2 ms  the master follower solves one IK step       -> sink.add_master_joints (500 Hz)
+  every 2 ms  the leader gives the master's reading (the    -> sink.add_master_joints (500 Hz)
+              simulator's: one IK step; studio.teleop.leader)
   every 1 ms  the bridge emits a slave command              -> sink.add_slave_command (1 kHz)
               physics steps; the slave's state is read      -> sink.add_slave_state   (1 kHz)
   (filter on) each master reading passes the CBF-QP filter first (`safe_follow`) and the slave
@@ -30,6 +31,7 @@ from studio.sim.scene import World
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.actions import ee_delta_action
 from studio.teleop.bridge import MasterSlaveBridge
+from studio.teleop.leader import Leader
 from studio.teleop.master import MasterFollower
 from studio.teleop.rates import MASTER_EVERY, POLICY_EVERY, STEP_NS, camera_due
 from studio.teleop.safe_follow import SafeFollower
@@ -48,15 +50,22 @@ class TeleopSession:
         sink: TeleopSink | None = None,
         sensors: SensorRig | RenderThread | None = None,
         start_q: np.ndarray | None = None,
+        leader: Leader | None = None,
     ):
         """`start_q`: the slave's joint set point to take over from (a policy rollout's, when an
         operator takes control mid-way); the master is placed there and the slave's commands
-        continue from it, so neither jumps. Default: the home pose of a fresh world."""
+        continue from it, so neither jumps. Default: the home pose of a fresh world, or with a
+        `leader` (a real master: studio.teleop.leader) its reading now, so that the slave starts
+        where the master is."""
         self.world = world
         self.sink = sink
         self.sensors = sensors
+        if start_q is None and leader is not None:
+            start_q = leader.step()
         q0 = world.home_q if start_q is None else np.asarray(start_q, dtype=float)
+        # the simulator's master; with a real leader it still holds the gripper command
         self.master = MasterFollower(end_effector(world.scenario.end_effector), q0)
+        self.leader: Leader = self.master if leader is None else leader
         self.bridge = MasterSlaveBridge(q0)
         if start_q is not None:
             world.set_master(q0)
@@ -91,7 +100,7 @@ class TeleopSession:
         """Advance one 1 ms physics step through the whole pipeline."""
         t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
         if self.step_index % MASTER_EVERY == 0:
-            q_master = self.master.step()
+            q_master = self.leader.step()
             world.set_master(q_master, grip)
             f = self.follower
             self.bridge.push_reading(q_master if f is None else f.command(q_master))

@@ -107,6 +107,11 @@ def test_the_studio_records_the_bench_cameras_on_the_standard_topics(tmp_path: P
     [
         ("[arm]\nbackend = 'franka'\n", "not yet supported"),
         ("[arm]\nbackend = 'ur5'\n", "arm.backend = 'ur5'; accepted: sim, franka"),
+        ("[master]\nbackend = 'franka'\n", "master.ip = None; accepted: the master Franka's"),
+        ("[master]\nbackend = 'gello'\n", "master.backend = 'gello'; accepted: sim, franka"),
+        ("[master]\nrate = 500\n", "unknown key master.rate"),
+        ("[master]\nrate_hz = 5\n", "master.rate_hz = 5"),
+        ("master = 3\n", "accepted: a [master] table"),
         ("[cameras.rgbd]\nbackend = 'kinect'\n", "accepted: sim, realsense, realsense-synthetic"),
         ("[cameras.rgbd]\nwidht = 640\n", "unknown key cameras.rgbd.widht"),
         ("[cameras.rgbd]\nfps = 0\n", "cameras.rgbd.fps = 0"),
@@ -142,6 +147,30 @@ def test_the_cli_refuses_a_wrong_bench_with_exit_code_2(tmp_path: Path):
     assert out.stderr.strip().count("\n") == 0 and "cameras.thermal.backend = 'flir'" in out.stderr
     with pytest.raises(HardwareError, match="cannot read the bench file"):
         load(tmp_path / "missing.toml")
+
+
+def test_a_master_franka_with_nothing_behind_its_address_stops_the_studio_in_one_line(
+    tmp_path: Path,
+):
+    bench = tmp_path / "bench.toml"
+    bench.write_text("[master]\nbackend = 'franka'\nip = '192.0.2.1'\nconnect_timeout_s = 1\n")
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "studio.cli",
+            "studio",
+            "--bench",
+            str(bench),
+            "--data",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2 and out.stderr.strip().count("\n") == 0
+    assert "the Franka at 192.0.2.1" in out.stderr and "Safe-Night Studio on" not in out.stdout
 
 
 def test_a_missing_bench_camera_falls_back_to_the_simulator_and_says_so(tmp_path: Path):

@@ -11,9 +11,22 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from recorder import EpisodeReader, Recorder, topics
+from studio.app.physics import PhysicsThread
+from studio.app.recording import LiveRecording
+from studio.app.state import StudioState
 from studio.hardware import HardwareError
 from studio.hardware.franka import SlaveLoop
-from studio.hardware.franka_leader import HAND_OPEN_M, FrankaHand, LeaderReader, connect_hand
+from studio.hardware.franka_leader import (
+    HAND_OPEN_M,
+    FrankaHand,
+    FrankaLeader,
+    LeaderReader,
+    connect_hand,
+)
+from studio.sim.scene import World, WorldConfig
+from studio.teleop.episode import episode_meta
+from studio.teleop.session import TeleopSession
 
 HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 
@@ -79,6 +92,62 @@ def test_a_lost_master_link_ends_the_reader_with_one_line():
 def test_a_rate_that_is_not_positive_is_refused():
     with pytest.raises(HardwareError, match="must be positive, got 0"):
         LeaderReader(GuidedArm(), lambda t, q: None, rate_hz=0)
+
+
+def test_a_real_master_drives_the_simulated_slave_and_its_readings_are_recorded(tmp_path):
+    """The guided master behind the session's leader seam: the simulated slave starts where the
+    master is (not at the world's home) and follows it; /master/joint_states are its readings."""
+    leader = FrankaLeader(GuidedArm(), rate_hz=500).start()
+    try:
+        world = World(WorldConfig("mirror", seed=0))
+        assert np.abs(world.home_q - HOME).max() > 0.05  # so "starts where the master is" shows
+        with Recorder.create(tmp_path / "ds") as rec:
+            rec.begin_episode(episode_meta(world, operator="tester"))
+            session = TeleopSession(world, sink=rec, leader=leader)
+            np.testing.assert_allclose(session.bridge.q_cmd[1:], HOME[1:])  # no jump to home
+            session.run(1.0, paced=True)  # the master is read at 500 Hz of wall time
+            path = rec.save_episode().path
+        last = leader.step()
+    finally:
+        leader.stop()
+    assert 0.03 < last[0] < 0.08  # J1 swept 1e-4 rad a reading, for about a second
+    np.testing.assert_allclose(world.slave_q()[0], last[0], atol=0.01)
+    with EpisodeReader.open(path) as r:
+        master = np.array([m.position for m in r.iter_topic(topics.MASTER_JOINT_STATES)])
+    assert len(master) == 500
+    np.testing.assert_allclose(master[:, 1:], np.tile(HOME[1:], (500, 1)))
+    n = master[:, 0] / 1e-4  # every recorded J1 is one of the master's readings, in order
+    np.testing.assert_allclose(n, np.round(n), atol=1e-6)
+    assert np.all(np.diff(master[:, 0]) >= 0)
+
+
+def test_the_pages_inputs_do_not_move_a_real_master(tmp_path):
+    leader = FrankaLeader(GuidedArm(), rate_hz=500).start()
+    state = StudioState()
+    rec = LiveRecording(Recorder.create(tmp_path / "episodes"), lambda what, msg: None)
+    ph = PhysicsThread(state, WorldConfig("mirror", seed=0), rec, leader)
+    target = ph.session.master.T_base_target.copy()
+    ph.start()
+    try:
+        state.request_jog(np.array([0.05, 0.0, 0.0]))
+        state.request_joints(HOME + 0.3)
+        notice = state.notices.get(timeout=10)
+        assert notice.title == "Master moved by hand"
+        np.testing.assert_allclose(ph.session.master.T_base_target, target)
+    finally:
+        state.stop.set()
+        ph.join(timeout=30)
+        leader.stop()
+    assert abs(ph.world.slave_q()[3] - HOME[3]) < 0.01  # the slave went on following the master
+
+
+def test_a_master_that_never_answers_is_one_line():
+    class Silent:
+        def read_once(self) -> State:
+            raise RuntimeError("libfranka: Network exception: timeout")
+
+    with pytest.raises(HardwareError, match="the master stopped answering: libfranka: Network"):
+        FrankaLeader(Silent()).start(timeout_s=1.0)
 
 
 class Hand:
