@@ -54,6 +54,7 @@ class PhysicsThread(threading.Thread):
         self.state = state
         self.recording = recording
         self.leader = leader
+        self._lost_said = False
         self.world = World(config)
         self.session = TeleopSession(self.world, leader=leader)
         self.generation = 0
@@ -150,6 +151,13 @@ class PhysicsThread(threading.Thread):
             self.state.notify("Clutch open", "the inputs do not move the arm: press C to engage")
             self.state.master_target_version += 1  # the gizmo back on the held target
 
+    def _leader_lost(self) -> None:
+        """Say once in the page that a real master stopped answering (the slave holds)."""
+        error = getattr(self.leader, "error", None)
+        if error and not self._lost_said:
+            self._lost_said = True
+            self.state.notify("Master lost", f"{error}; the slave holds at its last reading")
+
     def _by_hand(self, req: Requests) -> None:
         """With a real master, drop the requests that would move the simulator's master."""
         moves = (req.T_base_target, req.jog_world_m, req.jog_rot_world_rad, req.joints_rad)
@@ -242,6 +250,7 @@ class PhysicsThread(threading.Thread):
         now = time.perf_counter()
         if now - t < 0.5 and not force:
             return
+        self._leader_lost()
         c = self.session.counts
         held = self.held.is_set()  # forced only as the hold begins: no rate to divide then
         master_hz = 0.0 if held else (c["master"] - masters) / (now - t)

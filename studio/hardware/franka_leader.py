@@ -144,6 +144,11 @@ class FrankaLeader:
             raise HardwareError("the master has given no reading yet: start() it first")
         return q.copy()
 
+    @property
+    def error(self) -> str | None:
+        """One line once the master has stopped answering (its readings then stop too)."""
+        return self.reader.error
+
     def stop(self) -> ReaderStats:
         return self.reader.stop()
 

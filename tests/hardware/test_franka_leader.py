@@ -141,6 +141,23 @@ def test_the_pages_inputs_do_not_move_a_real_master(tmp_path):
     assert abs(ph.world.slave_q()[3] - HOME[3]) < 0.01  # the slave went on following the master
 
 
+def test_a_lost_master_is_said_in_the_page_and_the_slave_holds(tmp_path):
+    leader = FrankaLeader(GuidedArm(fail_after=100), rate_hz=500).start()
+    state = StudioState()
+    rec = LiveRecording(Recorder.create(tmp_path / "episodes"), lambda what, msg: None)
+    ph = PhysicsThread(state, WorldConfig("mirror", seed=0), rec, leader)
+    ph.start()
+    try:
+        notice = state.notices.get(timeout=10)
+        assert notice.title == "Master lost" and "connection lost" in notice.body
+        assert ph.is_alive()  # the studio goes on
+    finally:
+        state.stop.set()
+        ph.join(timeout=30)
+        leader.stop()
+    np.testing.assert_allclose(leader.step()[0], 100 * 1e-4)  # its last reading, held
+
+
 def test_a_master_that_never_answers_is_one_line():
     class Silent:
         def read_once(self) -> State:
