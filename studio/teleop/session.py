@@ -54,14 +54,13 @@ class TeleopSession:
     ):
         """`start_q`: the slave's joint set point to take over from (a policy rollout's, when an
         operator takes control mid-way); the master is placed there and the slave's commands
-        continue from it, so neither jumps. Default: the home pose of a fresh world, or with a
-        `leader` (a real master: studio.teleop.leader) its reading now, so that the slave starts
-        where the master is."""
+        continue from it, so neither jumps. Default: the home pose of a fresh world. `leader`:
+        where the master's readings come from (studio.teleop.leader; default the simulator's
+        IK master). The slave's commands start from its own set point either way, so a real
+        master away from it is reached at the bridge's velocity limits, never in a jump."""
         self.world = world
         self.sink = sink
         self.sensors = sensors
-        if start_q is None and leader is not None:
-            start_q = leader.step()
         q0 = world.home_q if start_q is None else np.asarray(start_q, dtype=float)
         # the simulator's master; with a real leader it still holds the gripper command
         self.master = MasterFollower(end_effector(world.scenario.end_effector), q0)

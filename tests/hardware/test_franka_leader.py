@@ -26,6 +26,7 @@ from studio.hardware.franka_leader import (
 )
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.episode import episode_meta
+from studio.teleop.master import VELOCITY_LIMITS_RAD_S
 from studio.teleop.session import TeleopSession
 
 HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -95,25 +96,31 @@ def test_a_rate_that_is_not_positive_is_refused():
 
 
 def test_a_real_master_drives_the_simulated_slave_and_its_readings_are_recorded(tmp_path):
-    """The guided master behind the session's leader seam: the simulated slave starts where the
-    master is (not at the world's home) and follows it; /master/joint_states are its readings."""
+    """The guided master behind the session's leader seam: the simulated slave goes from its own
+    home to where the master is within its velocity limits (never in a jump) and follows it;
+    the simulated master shows the real one; /master/joint_states are its readings."""
     leader = FrankaLeader(GuidedArm(), rate_hz=500).start()
     try:
         world = World(WorldConfig("mirror", seed=0))
-        assert np.abs(world.home_q - HOME).max() > 0.05  # so "starts where the master is" shows
+        gap = np.abs(world.home_q - HOME).max()
+        assert gap > 0.05  # the master is away from the slave's home
         with Recorder.create(tmp_path / "ds") as rec:
             rec.begin_episode(episode_meta(world, operator="tester"))
             session = TeleopSession(world, sink=rec, leader=leader)
-            np.testing.assert_allclose(session.bridge.q_cmd[1:], HOME[1:])  # no jump to home
             session.run(1.0, paced=True)  # the master is read at 500 Hz of wall time
             path = rec.save_episode().path
         last = leader.step()
     finally:
         leader.stop()
     assert 0.03 < last[0] < 0.08  # J1 swept 1e-4 rad a reading, for about a second
-    np.testing.assert_allclose(world.slave_q()[0], last[0], atol=0.01)
+    np.testing.assert_allclose(world.slave_q(), last, atol=0.01)
+    np.testing.assert_allclose(world.master_q(), last, atol=1e-3)
     with EpisodeReader.open(path) as r:
         master = np.array([m.position for m in r.iter_topic(topics.MASTER_JOINT_STATES)])
+        commands = np.array([m.position for m in r.iter_topic(topics.SLAVE_JOINT_COMMANDS)])
+    np.testing.assert_allclose(commands[0], world.home_q, atol=0.003)  # from the slave's home
+    step = np.abs(np.diff(commands, axis=0)).max(axis=0)
+    assert np.all(step <= np.array(VELOCITY_LIMITS_RAD_S) / 1000 + 1e-9)  # never a jump
     assert len(master) == 500
     np.testing.assert_allclose(master[:, 1:], np.tile(HOME[1:], (500, 1)))
     n = master[:, 0] / 1e-4  # every recorded J1 is one of the master's readings, in order
