@@ -102,8 +102,9 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     arm_backend = choice("arm.backend", arm.get("backend", "sim"), ARM_BACKENDS)
     if arm_backend == "franka":
         raise HardwareError(
-            "arm.backend = 'franka' is not yet supported by the studio (studio/hardware/franka.py "
-            "has the slave loop; the seams are docs/hardware.md's next step); accepted now: sim"
+            "arm.backend = 'franka' (a real slave) is not yet supported by the studio "
+            "(studio/hardware/franka.py has its 1 kHz loop; a real master on the simulated slave "
+            "is [master] backend = 'franka'); accepted now: sim"
         )
     master = _master(doc.get("master", {}))
     cams = doc.get("cameras", {})
