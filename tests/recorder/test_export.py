@@ -233,3 +233,28 @@ def test_v3_export_concatenates_episodes_and_says_where_each_one_is(
     assert first_of == {0: 0.0, 1: 1.0}
     stats = json.loads((out / "meta/stats.json").read_text())
     assert stats["observation.state"]["count"] == [15] and "q01" in stats["action"]
+
+
+def test_every_exported_video_stream_decodes_with_no_reordering_signalled(
+    root: Path, tmp_path: Path, make_episode: MakeEpisode
+) -> None:
+    """Both formats, every view: no B-frame reordering (has_b_frames 0, pts = dts from 0), so
+    a streaming reader (Rerun's LeRobot loader) takes them without a transcode."""
+    from recorder.export.lerobot_v3 import export_lerobot_v3
+
+    episodes = [make_episode(0.6), make_episode(0.4)]
+    with Dataset.open(root) as ds:
+        for ep in episodes:
+            ds.label(ep.episode_id, success=True)
+        export_lerobot(ds, tmp_path / "v21", ExportConfig(fps=10))
+        export_lerobot_v3(ds, tmp_path / "v30", ExportConfig(fps=10))
+    videos = sorted(tmp_path.glob("v*/videos/**/*.mp4"))
+    assert len(videos) == 3 * 2 + 3  # v2.1: a file per view and episode; v3.0: one per view
+    for mp4 in videos:
+        with av.open(str(mp4)) as c:
+            stream = c.streams.video[0]
+            assert not stream.codec_context.has_b_frames, mp4
+            packets = [p for p in c.demux(stream) if p.size]
+        assert packets[0].dts == 0 and all(p.pts == p.dts for p in packets), mp4
+        n, _, codec = _frames(mp4)
+        assert n == len(packets) and codec == "h264", mp4
