@@ -125,24 +125,18 @@ def test_a_wrong_bench_file_is_one_line(text: str, message: str):
     assert message in str(e.value) and "\n" not in str(e.value)
 
 
-def test_the_cli_refuses_a_wrong_bench_with_exit_code_2(tmp_path: Path):
-    bad = tmp_path / "bench.toml"
-    bad.write_text("[cameras.thermal]\nbackend = 'flir'\n")
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "studio.cli",
-            "studio",
-            "--bench",
-            str(bad),
-            "--data",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
+def _studio_with_bench(text: str, tmp_path: Path) -> subprocess.CompletedProcess[str]:
+    """`safenight studio --bench FILE` in a process of its own, FILE holding `text`."""
+    bench = tmp_path / "bench.toml"
+    bench.write_text(text)
+    cmd = [sys.executable, "-m", "studio.cli", "studio", "--bench", str(bench)]
+    return subprocess.run(
+        [*cmd, "--data", str(tmp_path)], capture_output=True, text=True, timeout=120
     )
+
+
+def test_the_cli_refuses_a_wrong_bench_with_exit_code_2(tmp_path: Path):
+    out = _studio_with_bench("[cameras.thermal]\nbackend = 'flir'\n", tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "cameras.thermal.backend = 'flir'" in out.stderr
     with pytest.raises(HardwareError, match="cannot read the bench file"):
@@ -152,23 +146,8 @@ def test_the_cli_refuses_a_wrong_bench_with_exit_code_2(tmp_path: Path):
 def test_a_master_franka_with_nothing_behind_its_address_stops_the_studio_in_one_line(
     tmp_path: Path,
 ):
-    bench = tmp_path / "bench.toml"
-    bench.write_text("[master]\nbackend = 'franka'\nip = '192.0.2.1'\nconnect_timeout_s = 1\n")
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "studio.cli",
-            "studio",
-            "--bench",
-            str(bench),
-            "--data",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    bench = "[master]\nbackend = 'franka'\nip = '192.0.2.1'\nconnect_timeout_s = 1\n"
+    out = _studio_with_bench(bench, tmp_path)
     assert out.returncode == 2 and out.stderr.strip().count("\n") == 0
     assert "the Franka at 192.0.2.1" in out.stderr and "Safe-Night Studio on" not in out.stdout
 
