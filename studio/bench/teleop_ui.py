@@ -48,6 +48,9 @@ CAREFUL: tuple[tuple[int, int], ...] = ((100, 10), (60, 5))
 PRESS_S = 0.05  # simulated seconds between two presses of a held key (a keyboard's repeat)
 SETTLE_S = 0.5  # simulated seconds the person waits after each waypoint
 GRIP_S = 0.8  # ... and after pressing G
+# the person's window: the Teleop tab's controls and the first two panes (bench studio's taller
+# one shows all three, and a browser without a GPU then takes longer over every key)
+VIEWPORT = {"width": 1400, "height": 1800}
 RTF = re.compile(r"RTF\s+([0-9.]+)")
 STATUS = re.compile(
     r"\*?\*?(?P<scenario>\w+)\*?\*? / (?P<variant>\w+) / (?P<lighting>\w+) — (?P<prompt>[^·\n]+?) ·"
@@ -294,7 +297,7 @@ def studio_page(scenario: str, data: Path) -> Iterator[tuple[Any, Any]]:
             tempfile.TemporaryDirectory(prefix="bench-teleop-ui-") as profile,
             sync_playwright() as pw,
         ):
-            ctx = launch(pw, profile)
+            ctx = launch(pw, profile, viewport=VIEWPORT)
             page = ctx.new_page()
             page.set_default_timeout(120_000)
             page.goto(f"http://127.0.0.1:{port}/")
