@@ -11,7 +11,7 @@ export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup system studio test lint typecheck pytest bench clean
 
-setup: $(STAMP) $(BYTECODE) $(READERS) system
+setup: $(STAMP) $(BYTECODE) system
 
 # The Python packages: uv where it installs, else pip (scripts/install_python.sh). Re-run only
 # when the project's dependencies change.
@@ -28,7 +28,7 @@ $(BYTECODE): $(STAMP) scripts/write_bytecode.py
 	@touch $(BYTECODE)
 
 # LeRobot's own dataset readers, which the tests read the exports with, in an environment of
-# their own (scripts/install_readers.sh says why).
+# their own (scripts/install_readers.sh says why); only the tests need them, not the studio.
 $(READERS): $(STAMP) scripts/install_readers.sh
 	@bash scripts/install_readers.sh $(BIN) .venv-readers
 	@touch $(READERS)
@@ -48,7 +48,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy studio recorder policy
 
 # Two workers, a file at a time, the two long files first (tests/conftest.py).
-pytest: setup
+pytest: setup $(READERS)
 	$(BIN)/pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # The system packages install while the Python ones do; lint and the type check run beside the

@@ -3,7 +3,8 @@
 # Mesa's EGL (software rendering for MuJoCo, MUJOCO_GL=egl) is needed on a bare machine, and
 # Chromium for the studio's real-browser tests (Playwright from pip drives /usr/bin/chromium;
 # `playwright install` is never used); ffmpeg's libraries for torchcodec, the video decoder of
-# LeRobot's readers (scripts/install_readers.sh). The package index is refreshed once, only when needed.
+# LeRobot's readers (scripts/install_readers.sh). The package index is refreshed once, only
+# when needed.
 set -euo pipefail
 need=()
 ldconfig -p 2>/dev/null | grep -q "libEGL.so.1" || need+=(libegl1 libgl1 libgles2)

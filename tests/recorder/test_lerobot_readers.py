@@ -1,6 +1,6 @@
 """Both exports read by LeRobot's own readers, not by this project's code: lerobot 0.3.3's
 `LeRobotDataset` (v2.1) and lerobot-dataset 0.4.4's (v3.0) iterate every frame with images
-decoded, in their own environment (`.venv-readers`, built by `make setup`).
+decoded, in their own environment (`.venv-readers`, built by `make test` and `make pytest`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ MakeEpisode = Callable[..., EpisodeSummary]
 def _read(root: Path, version: str, out: Path, hf_home: Path) -> dict:
     python = READERS / "bin" / "python"
     if not python.exists():
-        pytest.fail(f"LeRobot's readers are not installed at {READERS}: run `make setup`")
+        pytest.fail(f"LeRobot's readers are not installed at {READERS}: run `make pytest`")
     env = {**os.environ, "HF_HOME": str(hf_home), "HF_HUB_OFFLINE": "1"}
     if version == "v2.1":  # lerobot 0.3.3 and the `datasets` it was written for
         env["PYTHONPATH"] = str(READERS / "v21")
