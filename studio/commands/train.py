@@ -69,7 +69,22 @@ def run(args: argparse.Namespace) -> int:
     )
     # The trainer reports on rank 0 only, so under torchrun one process prints.
     train(config, source, args.out, device=args.device, on_event=_print_line)
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        _leave_now()
     return 0
+
+
+def _leave_now() -> None:
+    """End a torchrun rank without the interpreter's teardown, once its run is written and its
+    process group destroyed: under load, gloo's C++ threads were sometimes still being torn
+    down at exit and the rank aborted ("terminate called without an active exception", a CI
+    failure) after its work was done, which torchrun reports as a failed run
+    (pytorch/pytorch#190489 and #179291 describe the same abort)."""
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _on_ray(args: argparse.Namespace, config: Any) -> int:

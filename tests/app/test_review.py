@@ -2,7 +2,8 @@
 show which label is set, N / P move through the episodes (checked in the catalog); the timeline
 plots hold the file's joints and actions (checked against the file read with the mcap library
 and the Foxglove schemas, not the studio's reader); playback at 2x moves the scrubber twice as
-fast as at 1x; a bottle knocked over while recording lies in the 3D review at the end (the pose
+fast as at 1x (by the scrubber values the page received, with the send times the
+server stamped on them); a bottle knocked over while recording lies in the 3D review at the end (the pose
 the page received, against the physics at the end of the recording)."""
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import mujoco
 import numpy as np
 import pytest
+import zstandard
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from google.protobuf import descriptor_pool, message_factory
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
@@ -202,15 +205,6 @@ def test_the_timeline_plots_the_files_joints_and_actions(page: Any, studio: Stud
 # Every value the page shows on the scrubber, with the page's clock when it showed it (a
 # MutationObserver: on a loaded machine the page lags, and timing it from here would add the
 # round trips of each read to the times).
-SCRUB_LOG = """(id) => { window.__scrub = [];
-  const root = document.getElementById(id);
-  let last = null;
-  new MutationObserver(() => { const t = root.querySelector('[role=slider]');
-    const v = t && parseFloat(t.getAttribute('aria-valuenow'));
-    if (v !== last) { last = v; window.__scrub.push([performance.now() / 1000, v]); }
-  }).observe(root, {attributes: true, childList: true, subtree: true}); }"""
-
-
 def _time_id(page: Any) -> str:
     """The id of the Dataset tab's Time [s] slider (the page has other sliders: the joints)."""
     label = page.locator("label").filter(has_text=re.compile(r"^Time \[s\]$")).first
@@ -221,15 +215,26 @@ def _time_slider(page: Any) -> Any:
     return page.locator(f'[id="{_time_id(page)}"] [role=slider]').first
 
 
-def _slope(samples: list[list[float]], t0: float, t1: float) -> float:
-    """Episode seconds per page second of the scrubber between page times t0 and t1, from the
-    first and last value the page saw in the window: a busy page sees the values in bursts,
-    and a line fitted through a burst is steep while the window's end to end pace is not."""
-    pts = np.array([p for p in samples if t0 <= p[0] <= t1])
+def _gui_updates(frame: bytes) -> tuple[float, list[dict[str, Any]]]:
+    """One websocket frame as the page received it, decoded by viser's wire format (16 bytes of
+    sizes, zstd-compressed msgpack, then binary buffers): the server's send time (its
+    `time.perf_counter()`) and the GUI updates in it."""
+    size = int.from_bytes(frame[8:16], "little")
+    body = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(frame[16 : 16 + size]))
+    updates = [m for m in body["messages"] if m.get("type") == "GuiUpdateMessage"]
+    return float(body["timestampSec"]), updates
+
+
+def _slope(received: list[tuple[float, float]], t0: float, t1: float) -> float:
+    """Episode seconds per second of the scrubber values the page received with send times in
+    [t0, t1], end to end (the server stamps each frame with its clock, the same monotonic clock
+    as this process's `perf_counter`, so a page that renders in bursts on a loaded machine does
+    not blur the pace)."""
+    pts = np.array([p for p in received if t0 <= p[0] <= t1])
     back = np.flatnonzero(np.diff(pts[:, 1]) < 0) if len(pts) else []
     if len(back):  # playback loops at the episode's end: keep what came before
         pts = pts[: back[0] + 1]
-    assert len(pts) >= 3, f"the scrubber moved {len(pts)} times in {t1 - t0:.1f} s"
+    assert len(pts) >= 3, f"the page received {len(pts)} scrubber values in {t1 - t0:.1f} s"
     return float((pts[-1, 1] - pts[0, 1]) / (pts[-1, 0] - pts[0, 0]))
 
 
@@ -238,47 +243,57 @@ def _stop_playing(page: Any) -> None:
 
 
 def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
-    page: Any, studio: Studio, tipped: dict[str, object]
+    browser: Any, studio: Studio, tipped: dict[str, object]
 ) -> None:
-    _review(page, str(tipped["id"]))
-    slider = _time_slider(page)
-    now = "() => performance.now() / 1000"
-    play = page.get_by_role("checkbox", name="Play")
-
-    def window(seconds: float) -> tuple[float, float]:
-        """Play from the start for `seconds` of page time (each window from 0, so that a slow
-        page never reaches the episode's end and loops)."""
-        slider.focus()
-        page.keyboard.press("Home")
-        _until(lambda: float(slider.get_attribute("aria-valuenow")) == 0, "Home")
-        play.check()
-        _until(lambda: float(slider.get_attribute("aria-valuenow")) > 0, "play")
-        t0 = page.evaluate(now)
-        time.sleep(seconds)
-        t1 = page.evaluate(now)
-        _stop_playing(page)
-        return t0, t1
-
+    frames: list[bytes] = []
+    page = browser.new_page()
+    page.on("websocket", lambda ws: ws.on("framereceived", frames.append))
     try:
-        page.evaluate(SCRUB_LOG, _time_id(page))
+        page.set_default_timeout(90_000)
+        page.goto(studio.url)
+        page.get_by_text("sim t").first.wait_for()
+        _review(page, str(tipped["id"]))
+        slider, uuid = _time_slider(page), _time_id(page)
+        play = page.get_by_role("checkbox", name="Play")
+
+        def window(seconds: float) -> tuple[float, float]:
+            """Play from the start for `seconds` (each window from 0, so that a slow server
+            never reaches the episode's end and loops); the scrubber shown must move."""
+            slider.focus()
+            page.keyboard.press("Home")
+            _until(lambda: float(slider.get_attribute("aria-valuenow")) == 0, "Home")
+            play.check()
+            _until(lambda: float(slider.get_attribute("aria-valuenow")) > 0, "play")
+            t0 = time.perf_counter()
+            page.wait_for_timeout(seconds * 1000)  # Playwright takes the page's frames meanwhile
+            t1 = time.perf_counter()
+            _stop_playing(page)
+            return t0, t1
+
+        def received() -> list[tuple[float, float]]:
+            out = []
+            for frame in frames:
+                sent, updates = _gui_updates(frame) if isinstance(frame, bytes) else (0.0, [])
+                out += [
+                    (sent, float(u["updates"]["value"]))
+                    for u in updates
+                    if u.get("uuid") == uuid and "value" in u.get("updates", {})
+                ]
+            return out
+
         a0, a1 = window(3.0)
         page.get_by_label("Speed").first.click()
         page.get_by_role("option", name="2x", exact=True).click()
+        page.wait_for_timeout(500)  # the speed reaches the server before the window starts
         b0, b1 = window(3.0)
-        samples = page.evaluate("() => window.__scrub")
-        at_1x, at_2x = _slope(samples, a0 + 0.3, a1), _slope(samples, b0 + 0.3, b1)
-        if at_2x / at_1x <= 1.3:  # a busy page can send the speed after the window began
-            b0, b1 = window(3.0)
-            samples = page.evaluate("() => window.__scrub")
-            at_2x = _slope(samples, b0 + 0.3, b1)
+        at_1x, at_2x = _slope(received(), a0 + 0.3, a1), _slope(received(), b0 + 0.3, b1)
     finally:
-        _stop_playing(page)
-    # wide bounds: on a loaded machine the page sees the scrubber's values in bursts and 1x
-    # fell to 0.48 of real time once, 2x / 1x read 3.4 once (how fast playback keeps up is
-    # `safenight bench`'s figure, not a test's); a speed left at 1x (ratio ~1), 4x picked for
-    # 2x (~4) or a stalled playback still fails
-    assert 0.3 < at_1x < 1.6, at_1x
-    assert 1.3 < at_2x / at_1x < 3.7, (at_1x, at_2x)
+        page.close()
+    # the server paces playback by its clock, at most MAX_PLAY_STEP_S per tick: on a loaded
+    # machine 1x falls below real time; a speed left at 1x (ratio ~1), 4x picked for 2x (~4) or
+    # a stalled playback still fails
+    assert 0.3 < at_1x < 1.3, at_1x
+    assert 1.6 < at_2x / at_1x < 2.5, (at_1x, at_2x)
 
 
 def test_a_bottle_knocked_over_lies_in_the_3d_review_at_the_end(

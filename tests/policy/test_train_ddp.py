@@ -26,7 +26,7 @@ def test_two_processes_train_one_run_that_rank_0_alone_writes(tmp_path):
     cmd += ["--steps", "4", "--out", str(out), "--device", "cpu"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
-    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.returncode == 0, (done.stdout[-1500:], done.stderr[-3000:])
 
     printed = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
     logged = [json.loads(line) for line in (out / "progress.jsonl").read_text().splitlines()]
