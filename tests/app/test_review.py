@@ -2,9 +2,9 @@
 show which label is set, N / P move through the episodes (checked in the catalog); the timeline
 plots hold the file's joints and actions (checked against the file read with the mcap library
 and the Foxglove schemas, not the studio's reader); playback at 2x moves the scrubber twice as
-fast as at 1x (by the scrubber values the page received, with the send times the
-server stamped on them); a bottle knocked over while recording lies in the 3D review at the end (the pose
-the page received, against the physics at the end of the recording)."""
+fast as at 1x (by the scrubber values the page received, with the send times the server
+stamped on them); a bottle knocked over while recording lies in the 3D review at the end (the
+pose the page received, against the physics at the end of the recording)."""
 
 from __future__ import annotations
 
