@@ -119,7 +119,9 @@ class Buried(Scenario):
             rgba=(0.8, 0.55, 0.35, 1),
             mass=TARGET_MASS_KG,
             friction=(1.0, 0.02, 0.002),
-            condim=4,
+            # 6: rolling friction on too; with sliding and torsional only, the capsule rolled
+            # off a level scoop whenever the lift came slower than a held key
+            condim=6,
             contype=c[0],
             conaffinity=c[1],
             group=groups.WORLD,
