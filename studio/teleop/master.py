@@ -24,6 +24,8 @@ log = logging.getLogger(__name__)
 SHOULDER_Z_M = 0.333
 ARM_REACH_M = 0.855  # shoulder to flange, fully stretched
 VELOCITY_LIMITS_RAD_S = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+SETTLED_RAD_S = 1e-5  # IK velocity below this on every joint: at rest (what is left of the
+# posture task's slow null-space drift then adds up to ~2e-5 rad)
 
 
 def _kinematic_model(ee: EndEffector) -> mujoco.MjModel:
@@ -64,6 +66,7 @@ class MasterFollower:
         self.tcp.set_target(mink.SE3.from_matrix(self.T_base_target))
         self.gripper_closed = False
         self.timings: list[float] | None = None  # seconds per IK step, when a benchmark asks
+        self._settled = False  # at rest on the current target: the next solve would give ~0
 
     @property
     def q(self) -> np.ndarray:
@@ -90,6 +93,8 @@ class MasterFollower:
                 f"Target {np.round(T[:3, 3], 3).tolist()} m is out of reach ({dist:.2f} m from the "
                 f"shoulder, at most {self.max_reach_m():.2f} m); the arms hold still"
             )
+        if not np.array_equal(T, self.T_base_target):
+            self._settled = False
         self.T_base_target = T.copy()
         self.tcp.set_target(mink.SE3.from_matrix(T))
         if gripper_closed is not None:
@@ -104,11 +109,16 @@ class MasterFollower:
         full = self.configuration.q.copy()
         full[self._arm_qadr] = np.clip(q, lo, hi)
         self.configuration.update(full)
+        self._settled = False
         self.T_base_target = self.T_base_tcp()
         self.tcp.set_target(mink.SE3.from_matrix(self.T_base_target))
 
     def step(self) -> np.ndarray:
-        """One 500 Hz IK step towards the target; returns the master's joint reading [rad]."""
+        """One 500 Hz IK step towards the target; returns the master's joint reading [rad].
+        Once the arm rests on an unchanged target the solve is skipped: an idle bench then
+        spends nothing on IK, and the arm moves less than `SETTLED_RAD_S` x 2 ms by skipping."""
+        if self._settled:
+            return self.q
         t0 = time.perf_counter()
         v = mink.solve_ik(
             self.configuration,
@@ -119,6 +129,7 @@ class MasterFollower:
             limits=self.limits,
         )
         self.configuration.integrate_inplace(v, self.dt)
+        self._settled = float(np.abs(v).max()) < SETTLED_RAD_S
         if self.timings is not None:
             self.timings.append(time.perf_counter() - t0)
         return self.q

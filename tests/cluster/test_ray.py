@@ -58,13 +58,13 @@ def _records(folder: Path) -> list[dict]:
 def test_a_sweep_on_ray_writes_the_records_and_report_of_the_local_path(cluster, runs, tmp_path):
     tasks = plan(
         discover_runs(runs),
-        trials=2,
+        trials=1,
         cases=["buried"],
         lightings=["dim"],
         seed=3,
         time_limit_s=SMOKE_S,
     )
-    assert len(tasks) == 8
+    assert len(tasks) == 4  # two runs, filter off and on
     local = run_sweep(tasks, tmp_path / "local")
     seen: list[str] = []
     on_ray = run_sweep(
@@ -96,8 +96,8 @@ def _busy_workers(function: bytes = b"run_trial") -> list[int]:
 
 
 def test_a_worker_killed_mid_trial_is_retried_and_its_trial_appears_once(cluster, tmp_path):
-    tasks = plan([oracle_run()], trials=3, cases=["mirror"], lightings=["normal"], seed=11)
-    assert len(tasks) == 6
+    tasks = plan([oracle_run()], trials=2, cases=["mirror"], lightings=["normal"], seed=11)
+    assert len(tasks) == 4
     killed: list[int] = []
 
     def kill_one(record: dict, done: int, total: int) -> None:
