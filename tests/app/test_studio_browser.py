@@ -286,73 +286,44 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
     lifts, the left stick pushed right moves right (-y), A closes the gripper; then a SpaceMouse
     (six HID axes, no standard mapping) with its cap pushed away moves forward (+x); checked on
     the recorded joints (pinocchio's kinematics) and the master's recorded gripper command."""
-    _T0 = time.monotonic()
     pad = browser.new_page()  # type: ignore[attr-defined]
     try:
         pad.set_default_timeout(T_UI)
-        print("T9", round(time.monotonic() - _T0, 1), flush=True)
         pad.add_init_script(FAKE_PAD)
-        print("T10", round(time.monotonic() - _T0, 1), flush=True)
         pad.goto(studio.url)
-        print("T11", round(time.monotonic() - _T0, 1), flush=True)
         pad.get_by_text("sim t").first.wait_for()
-        print("T12", round(time.monotonic() - _T0, 1), flush=True)
         pad.get_by_role("button", name="Take control").click()
-        print("T13", round(time.monotonic() - _T0, 1), flush=True)
         wait_text(pad, "you hold control")
-        print("T14", round(time.monotonic() - _T0, 1), flush=True)
         shown = pad.frame_locator('iframe[title="gamepad"]')
-        print("T15", round(time.monotonic() - _T0, 1), flush=True)
         shown.get_by_text("Gamepad: Synthetic pad").wait_for()  # the page sees the pad
-        print("T16", round(time.monotonic() - _T0, 1), flush=True)
         frame = _gamepad_frame(pad)
-        print("T17", round(time.monotonic() - _T0, 1), flush=True)
         tab(pad, "Teleop")
-        print("T18", round(time.monotonic() - _T0, 1), flush=True)
         pick(pad, "3D view", "live")
-        print("T19", round(time.monotonic() - _T0, 1), flush=True)
         pad.get_by_role("button", name="Record (R)").click()
-        print("T20", round(time.monotonic() - _T0, 1), flush=True)
         wait_text(pad, "REC")
-        print("T21", round(time.monotonic() - _T0, 1), flush=True)
         time.sleep(0.5)
-        print("T22", round(time.monotonic() - _T0, 1), flush=True)
         for axis, value in (("buttons[7]", 1.0), ("axes[0]", 1.0)):  # RT up, then stick right
             frame.evaluate(f"window.__pad.{axis} = {value}")
             time.sleep(0.8)
             frame.evaluate(f"window.__pad.{axis} = 0")
             time.sleep(0.3)
         frame.evaluate("window.__pad.buttons[0] = 1")  # A
-        print("T28", round(time.monotonic() - _T0, 1), flush=True)
         time.sleep(0.4)
-        print("T29", round(time.monotonic() - _T0, 1), flush=True)
         frame.evaluate("window.__pad.buttons[0] = 0")
-        print("T30", round(time.monotonic() - _T0, 1), flush=True)
         frame.evaluate(SPACEMOUSE)
-        print("T31", round(time.monotonic() - _T0, 1), flush=True)
         shown.get_by_text("SpaceMouse: 3Dconnexion").wait_for()
-        print("T32", round(time.monotonic() - _T0, 1), flush=True)
         frame.evaluate("window.__pad.axes[1] = -1")  # the cap pushed away from the person
-        print("T33", round(time.monotonic() - _T0, 1), flush=True)
         time.sleep(0.8)
-        print("T34", round(time.monotonic() - _T0, 1), flush=True)
         frame.evaluate("window.__pad.axes[1] = 0")
-        print("T35", round(time.monotonic() - _T0, 1), flush=True)
         wait_sim(pad, 2.5)  # the slave settles on the target
-        print("T36", round(time.monotonic() - _T0, 1), flush=True)
         pad.get_by_role("button", name="Stop and save").click()
-        print("T37", round(time.monotonic() - _T0, 1), flush=True)
         wait_text(pad, "Episode saved")
-        print("T38", round(time.monotonic() - _T0, 1), flush=True)
     finally:
         pad.close()
-        print("T40", round(time.monotonic() - _T0, 1), flush=True)
     wait_text(page, "you hold control")  # back to the first page when the pad's page left
     with EpisodeReader.open(_latest_recorded(data)) as ep:
         slave = list(ep.iter_topic("/slave/joint_states"))
-        print("T43", round(time.monotonic() - _T0, 1), flush=True)
         master = list(ep.iter_topic("/master/joint_states"))
-        print("T44", round(time.monotonic() - _T0, 1), flush=True)
     dx, dy, dz = _flange(slave)
     # 0.15 m/s for 0.8 s of wall time each (the page sends 20 readings a second)
     assert 0.05 < dz < 0.2 and -0.2 < dy < -0.05 and 0.05 < dx < 0.2, (dx, dy, dz)
