@@ -68,6 +68,13 @@ class Studio:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/"
 
+    @property
+    def page_url(self) -> str:
+        """The page as the studio tells a browser without a GPU to open it (its 3D view drawn at
+        half resolution): each open page then costs the machine less than half the compositing
+        work, which the two test workers share with the studios they drive."""
+        return f"{self.url}?fixedDpr=0.5"
+
     def stop(self) -> int:
         """SIGTERM, as a supervisor (or Ctrl-C) would; returns the exit code."""
         if self.proc.poll() is None:

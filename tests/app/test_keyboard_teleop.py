@@ -37,7 +37,7 @@ def page(browser: object, studio: Studio) -> Iterator[object]:
     pg.set_viewport_size({"width": 1400, "height": 700})
     pg.set_default_timeout(120_000)
     try:
-        pg.goto(studio.url)
+        pg.goto(studio.page_url)
         pg.get_by_text("sim t").first.wait_for()
         yield pg
     finally:

@@ -160,7 +160,7 @@ def page(browser: object, studio: Studio) -> Iterator[Any]:
     pg = browser.new_page()  # type: ignore[attr-defined]
     try:
         pg.set_default_timeout(90_000)
-        pg.goto(studio.url)
+        pg.goto(studio.page_url)
         pg.get_by_text("sim t").first.wait_for()
         yield pg
     finally:
@@ -250,7 +250,7 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
     page.on("websocket", lambda ws: ws.on("framereceived", frames.append))
     try:
         page.set_default_timeout(90_000)
-        page.goto(studio.url)
+        page.goto(studio.page_url)
         page.get_by_text("sim t").first.wait_for()
         _review(page, str(tipped["id"]))
         slider, uuid = _time_slider(page), _time_id(page)

@@ -49,7 +49,7 @@ def studio(data: Path) -> Iterator[Studio]:
 def page(browser: object, studio: Studio) -> Iterator[object]:
     pg = browser.new_page()  # type: ignore[attr-defined]
     pg.set_default_timeout(T_UI)
-    pg.goto(studio.url)
+    pg.goto(studio.page_url)
     pg.get_by_text("sim t").first.wait_for()
     pg.locator("canvas").first.wait_for()
     yield pg
@@ -290,7 +290,7 @@ def test_a_gamepad_moves_the_master_along_the_world_axes_and_works_the_gripper(
     try:
         pad.set_default_timeout(T_UI)
         pad.add_init_script(FAKE_PAD)
-        pad.goto(studio.url)
+        pad.goto(studio.page_url)
         pad.get_by_text("sim t").first.wait_for()
         pad.get_by_role("button", name="Take control").click()
         wait_text(pad, "you hold control")
@@ -575,7 +575,7 @@ def test_no_number_typed_as_a_seed_stops_the_studio_for_anyone(
     other = browser.new_page()  # type: ignore[attr-defined]
     try:
         other.set_default_timeout(T_UI)
-        other.goto(studio.url)
+        other.goto(studio.page_url)
         other.get_by_text("sim t").first.wait_for()
         assert studio.proc.poll() is None
     finally:
@@ -593,7 +593,7 @@ def test_a_watcher_cannot_switch_the_operators_view_or_review(
     other = browser.new_page()  # type: ignore[attr-defined]
     try:
         other.set_default_timeout(T_UI)
-        other.goto(studio.url)
+        other.goto(studio.page_url)
         other.get_by_text("sim t").first.wait_for()
         pick(other, "3D view", "episode")
         wait_text(other, "You are watching")
@@ -624,7 +624,7 @@ def test_take_control_is_offered_only_to_the_clients_without_it(
     other = browser.new_page()  # type: ignore[attr-defined]
     try:
         other.set_default_timeout(T_UI)
-        other.goto(studio.url)
+        other.goto(studio.page_url)
         other.get_by_text("sim t").first.wait_for()
         wait_text(other, "watching (client")
         assert _take_shown(other)
@@ -666,7 +666,7 @@ def test_labelling_in_the_dataset_tab_persists_across_a_server_restart(
     try:
         pg = browser.new_page()  # type: ignore[attr-defined]
         pg.set_default_timeout(T_UI)
-        pg.goto(again.url)
+        pg.goto(again.page_url)
         tab(pg, "Dataset")
         pick(pg, "Episode", target)
         wait_text(pg, "gizmo episode, reviewed")
