@@ -34,6 +34,7 @@ from studio.teleop.errors import TeleopError
 from studio.teleop.leader import Leader
 from studio.teleop.rates import POLICY_EVERY
 from studio.teleop.session import TeleopSession
+from studio.teleop.slave import Slave
 
 log = logging.getLogger(__name__)
 STEPS_PER_SLICE = 5  # physics steps per lock hold [ms of simulated time]
@@ -48,15 +49,17 @@ class PhysicsThread(threading.Thread):
         config: WorldConfig,
         recording: LiveRecording,
         leader: Leader | None = None,
+        slave: Slave | None = None,
     ):
-        """`leader`: a real master (studio.teleop.leader); default the simulator's."""
+        """`leader`: a real master (studio.teleop.leader); default the simulator's. `slave`: a
+        real slave arm (studio.teleop.slave); default the simulator's."""
         super().__init__(name="physics", daemon=True)
         self.state = state
         self.recording = recording
-        self.leader = leader
-        self._lost_said = False
+        self.leader, self.slave = leader, slave
+        self._lost_said = self._slave_said = False
         self.world = World(config)
-        self.session = TeleopSession(self.world, leader=leader)
+        self.session = TeleopSession(self.world, leader=leader, slave=slave)
         self.generation = 0
         self.cameras: Mapping[str, CameraModel] | None = None  # set by the sensor thread
         self._record_pending: str | None = None
@@ -72,12 +75,12 @@ class PhysicsThread(threading.Thread):
     # ---- requests ----------------------------------------------------------------------------
     def _apply(self, req: Requests) -> None:
         if req.takeover is not None:
-            if self.leader is None:
+            if self.leader is None and self.slave is None:
                 self._take_over(req.takeover)
             else:  # the slave would start at the rollout's pose, the master is elsewhere
                 self.state.notify(
                     "Take over refused",
-                    "a real master drives the slave: take over needs the simulated master",
+                    "a real arm is on the bench: take over needs the simulated master and slave",
                 )
         if req.world is not None:
             self.recording.end(keep=True, success=self.world.success())
@@ -114,8 +117,11 @@ class PhysicsThread(threading.Thread):
         if req.gripper_closed is not None:
             s.master.gripper_closed = req.gripper_closed
         if req.safety_filter is not None:
-            self._filter_on = req.safety_filter
-            s.set_filter(req.safety_filter)
+            try:
+                s.set_filter(req.safety_filter)
+                self._filter_on = req.safety_filter
+            except TeleopError as exc:  # a real slave: the bench's filter is always on
+                self.state.notify("Filter unchanged", str(exc))
         if req.record is not None:
             self._record_pending, self._operator = req.record, req.operator
             self._meta = {}
@@ -131,8 +137,10 @@ class PhysicsThread(threading.Thread):
 
     def _install(self, world: World, start_q: np.ndarray | None = None) -> None:
         """`world` on the bench, a new session on it (from `start_q`, default home)."""
-        self.world, self.session = world, TeleopSession(world, start_q=start_q, leader=self.leader)
-        self.session.set_filter(self._filter_on)
+        self.world = world
+        self.session = TeleopSession(world, start_q=start_q, leader=self.leader, slave=self.slave)
+        if self.slave is None:  # a real slave runs the bench's filter in its own loop
+            self.session.set_filter(self._filter_on)
         self.generation += 1
         self.cameras = None  # the sensor thread calibrates the new world's cameras
         self.state.master_target_version += 1
@@ -152,11 +160,16 @@ class PhysicsThread(threading.Thread):
             self.state.master_target_version += 1  # the gizmo back on the held target
 
     def _leader_lost(self) -> None:
-        """Say once in the page that a real master stopped answering (the slave holds)."""
+        """Say once in the page that a real master stopped answering (the slave holds), or that
+        a real slave stopped (a reflex, a lost link: libfranka's recovery has stopped it)."""
         error = getattr(self.leader, "error", None)
         if error and not self._lost_said:
             self._lost_said = True
             self.state.notify("Master lost", f"{error}; the slave holds at its last reading")
+        stopped = None if self.slave is None else self.slave.error
+        if stopped and not self._slave_said:
+            self._slave_said = True
+            self.state.notify("Slave stopped", f"{stopped}; restart the studio to drive it again")
 
     def _by_hand(self, req: Requests) -> None:
         """With a real master, drop the requests that would move the simulator's master."""

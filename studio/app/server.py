@@ -37,6 +37,7 @@ from studio.hardware.bench import BenchConfig
 from studio.hardware.camera_rig import rig_factory
 from studio.sim.scene import WorldConfig
 from studio.teleop.leader import Leader
+from studio.teleop.slave import Slave
 
 log = logging.getLogger(__name__)
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -59,6 +60,7 @@ class StudioServer:
         bench: BenchConfig | None = None,
         recorder: RecorderConfig | None = None,
         leader: Leader | None = None,
+        slave: Slave | None = None,
     ):
         if host not in LOCAL_HOSTS:
             log.warning("serving on %s: the page has no authentication", host)
@@ -89,7 +91,7 @@ class StudioServer:
         self.recording = LiveRecording(
             Recorder.create(self.data.episodes, config=recorder or RecorderConfig()), self._saved
         )
-        self.physics = PhysicsThread(self.state, cfg, self.recording, leader)
+        self.physics = PhysicsThread(self.state, cfg, self.recording, leader, slave)
         gui = self.server.gui
         self.status = gui.add_markdown("starting...")
         self._shown: dict[tuple[str, str, int | None], float] = {}

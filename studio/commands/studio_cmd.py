@@ -13,8 +13,9 @@ from typing import TYPE_CHECKING, Any
 from studio.commands.recording_option import add_raw_every
 
 if TYPE_CHECKING:
-    from studio.hardware.bench import MasterSpec
+    from studio.hardware.bench import BenchConfig, MasterSpec
     from studio.hardware.franka_leader import FrankaLeader
+    from studio.hardware.franka_slave import FrankaSlave
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
@@ -63,13 +64,20 @@ def run(args: argparse.Namespace) -> int:
     from studio.sim.scene import WorldConfig
 
     scenario_class(args.scenario)
-    bench, leader = None, None
+    bench, leader, slave = None, None, None
     if args.bench is not None:
         from studio.hardware.bench import load
 
         bench = load(args.bench)
+        if bench.arm.backend == "franka":
+            slave = _real_slave(bench, args.scenario)
         if bench.master.backend == "franka":
-            leader = _real_master(bench.master)
+            try:
+                leader = _real_master(bench.master)
+            except Exception:
+                if slave is not None:
+                    slave.stop()
+                raise
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.host not in LOCAL_HOSTS:
         print(
@@ -87,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         bench=bench,
         recorder=RecorderConfig(raw_every=args.raw_every),
         leader=leader,
+        slave=slave,
     )
     print(
         f"Safe-Night Studio on http://{args.host}:{args.port} (data in {app.data.root}; "
@@ -103,7 +112,36 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if leader is not None:
             leader.stop()
+        if slave is not None:
+            slave.stop()
     return 0
+
+
+def _real_slave(bench: BenchConfig, scenario: str) -> FrankaSlave:
+    """The bench's slave Franka under its safety filter, its 1 kHz loop running (one line if
+    the filter must not start or the arm cannot be reached)."""
+    from studio.hardware import HardwareError
+    from studio.hardware.franka import connect
+    from studio.hardware.franka_leader import FrankaHand, connect_hand
+    from studio.hardware.franka_slave import FrankaSlave
+    from studio.hardware.safety import bench_filter
+    from studio.sim.scenarios import scenario_class
+
+    spec, cell = bench.arm, bench.workcell
+    assert spec.ip is not None and cell is not None  # the bench file requires both
+    tool = scenario_class(scenario).end_effector
+    if cell.end_effector != tool:
+        raise HardwareError(
+            f"the bench's [workcell] is for the {cell.end_effector}, the scenario {scenario!r} "
+            f"uses the {tool}: the filter would guard the wrong tool; accepted: a scenario with "
+            f"the {cell.end_effector} or a [workcell] for the {tool}"
+        )
+    safety = bench_filter(bench)  # before connecting: a wrong workcell never moves the arm
+    robot = connect(spec.ip, timeout_s=spec.connect_timeout_s)
+    hand = None
+    if spec.hand:
+        hand = FrankaHand(connect_hand(spec.ip, timeout_s=spec.connect_timeout_s))
+    return FrankaSlave(robot, safety=safety, hand=hand).start()
 
 
 def _real_master(spec: MasterSpec) -> FrankaLeader:

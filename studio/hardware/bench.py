@@ -1,7 +1,10 @@
 """The bench description file (TOML): which backend fills each seam.
 
-    [arm]
-    backend = "sim"                    # the slave; "franka": not yet
+    [arm]                              # the slave arm (the simulator's if absent)
+    backend = "franka"                 # "sim"; "franka": the real slave, under the bench's
+    ip = "172.16.0.2"                  #   safety filter (a [workcell] is required)
+    hand = true                        # optional: the Franka Hand on it
+    connect_timeout_s = 5              # optional
 
     [master]                           # the master arm (the simulator's IK-driven one if absent)
     backend = "franka"                 # "sim"; "franka": a real master guided by hand drives
@@ -47,6 +50,7 @@ from studio.hardware.workcell_file import WorkcellSpec, parse_workcell
 ARM_BACKENDS = ("sim", "franka")
 MASTER_BACKENDS = ("sim", "franka")
 _MASTER_KEYS = {"backend", "ip", "rate_hz", "connect_timeout_s"}
+_ARM_KEYS = {"backend", "ip", "hand", "connect_timeout_s"}
 RGBD_BACKENDS = ("sim", "realsense", "realsense-synthetic")
 THERMAL_BACKENDS = ("sim", "tc001", "tc001-synthetic")
 _RGBD_KEYS = {"backend", "serial", "width", "height", "fps", "T_world_camera"}
@@ -72,6 +76,14 @@ class ThermalSpec:
 
 
 @dataclass(frozen=True)
+class ArmSpec:
+    backend: str = "sim"
+    ip: str | None = None
+    hand: bool = True
+    connect_timeout_s: float = 5.0
+
+
+@dataclass(frozen=True)
 class MasterSpec:
     backend: str = "sim"
     ip: str | None = None
@@ -82,7 +94,7 @@ class MasterSpec:
 @dataclass(frozen=True)
 class BenchConfig:
     path: Path | None = None
-    arm: str = "sim"
+    arm: ArmSpec = field(default_factory=ArmSpec)
     master: MasterSpec = field(default_factory=MasterSpec)
     rgbd: RgbdSpec = field(default_factory=RgbdSpec)
     thermal: ThermalSpec = field(default_factory=ThermalSpec)
@@ -97,14 +109,11 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     except tomllib.TOMLDecodeError as e:
         raise HardwareError(f"{where} is not valid TOML: {e}") from None
     keys("", doc, {"arm", "master", "cameras", "workcell"})
-    arm = doc.get("arm", {})
-    keys("arm", arm, {"backend"})
-    arm_backend = choice("arm.backend", arm.get("backend", "sim"), ARM_BACKENDS)
-    if arm_backend == "franka":
+    arm = _arm(doc.get("arm", {}))
+    if arm.backend == "franka" and "workcell" not in doc:
         raise HardwareError(
-            "arm.backend = 'franka' (a real slave) is not yet supported by the studio "
-            "(studio/hardware/franka.py has its 1 kHz loop; a real master on the simulated slave "
-            "is [master] backend = 'franka'); accepted now: sim"
+            f"{where}: arm.backend = 'franka' needs a [workcell]: the studio drives a real slave "
+            "only through the safety filter, and the filter needs the bench's obstacles"
         )
     master = _master(doc.get("master", {}))
     cams = doc.get("cameras", {})
@@ -138,7 +147,34 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     cell = None
     if "workcell" in doc:
         cell = parse_workcell(doc["workcell"], path.parent if path else None)
-    return BenchConfig(path, arm_backend, master, rgbd, thermal, cell)
+    return BenchConfig(path, arm, master, rgbd, thermal, cell)
+
+
+def _franka(table: str, m: dict[str, Any], backend: str, which: str) -> tuple[str | None, float]:
+    """(ip, connect timeout [s]) of a Franka table: an address for a franka backend."""
+    ip = m.get("ip")
+    if backend == "franka" and (not isinstance(ip, str) or not ip.strip()):
+        raise HardwareError(
+            f"{table}.ip = {ip!r}; accepted: the {which} Franka's address, a string"
+        )
+    timeout = m.get("connect_timeout_s", 5.0)
+    if not isinstance(timeout, int | float) or isinstance(timeout, bool) or not 0 < timeout <= 60:
+        raise HardwareError(
+            f"{table}.connect_timeout_s = {timeout!r}; accepted: a number of seconds in (0, 60]"
+        )
+    return (None if ip is None else str(ip)), float(timeout)
+
+
+def _arm(m: Any) -> ArmSpec:
+    if not isinstance(m, dict):
+        raise HardwareError(f"arm = {m!r}; accepted: an [arm] table")
+    keys("arm", m, _ARM_KEYS)
+    backend = choice("arm.backend", m.get("backend", "sim"), ARM_BACKENDS)
+    ip, timeout = _franka("arm", m, backend, "slave")
+    hand = m.get("hand", True)
+    if not isinstance(hand, bool):
+        raise HardwareError(f"arm.hand = {hand!r}; accepted: true or false")
+    return ArmSpec(backend=backend, ip=ip, hand=hand, connect_timeout_s=timeout)
 
 
 def _master(m: Any) -> MasterSpec:
@@ -146,19 +182,12 @@ def _master(m: Any) -> MasterSpec:
         raise HardwareError(f"master = {m!r}; accepted: a [master] table")
     keys("master", m, _MASTER_KEYS)
     backend = choice("master.backend", m.get("backend", "sim"), MASTER_BACKENDS)
-    ip = m.get("ip")
-    if backend == "franka" and (not isinstance(ip, str) or not ip.strip()):
-        raise HardwareError(f"master.ip = {ip!r}; accepted: the master Franka's address, a string")
-    timeout = m.get("connect_timeout_s", 5.0)
-    if not isinstance(timeout, int | float) or isinstance(timeout, bool) or not 0 < timeout <= 60:
-        raise HardwareError(
-            f"master.connect_timeout_s = {timeout!r}; accepted: a number of seconds in (0, 60]"
-        )
+    ip, timeout = _franka("master", m, backend, "master")
     return MasterSpec(
         backend=backend,
-        ip=None if ip is None else str(ip),
+        ip=ip,
         rate_hz=whole("master.rate_hz", m.get("rate_hz", 500), 100, 1000),
-        connect_timeout_s=float(timeout),
+        connect_timeout_s=timeout,
     )
 
 

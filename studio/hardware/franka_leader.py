@@ -175,6 +175,7 @@ class FrankaHand:
         self._done: bool | None = None  # the last command the hand carried out
         self._cv = threading.Condition()
         self._closing = False
+        self.last_width_m = self._read_width(HAND_OPEN_M)  # read again after each command
         self._thread = threading.Thread(target=self._run, name="franka-hand", daemon=True)
         self._thread.start()
 
@@ -186,6 +187,13 @@ class FrankaHand:
 
     def width_m(self) -> float:
         return float(self.gripper.read_once().width)
+
+    def _read_width(self, otherwise: float) -> float:
+        try:
+            return self.width_m()
+        except Exception as e:  # a hand that cannot be read: the recording keeps the last width
+            logger.warning("the hand's width could not be read: %s", e)
+            return otherwise
 
     def wait_idle(self, timeout_s: float = 5.0) -> bool:
         """Until the newest command has been carried out (tests, a shutdown)."""
@@ -216,6 +224,7 @@ class FrankaHand:
                     self.gripper.move(HAND_OPEN_M, self.speed_m_s)
             except Exception as e:  # CommandException, NetworkException: one line, go on
                 logger.error("the hand's %s failed: %s", "grasp" if want else "move", e)
+            self.last_width_m = self._read_width(self.last_width_m)
             with self._cv:
                 self._done = want
                 self._cv.notify_all()

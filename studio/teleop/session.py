@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from policy.safety.kinematics import PandaKinematics
 from policy.safety.panda import end_effector
 from studio.sim.render_thread import RenderThread
 from studio.sim.robot_frames import tf_frames
@@ -31,11 +32,13 @@ from studio.sim.scene import World
 from studio.sim.sensors import Frames, SensorRig
 from studio.teleop.actions import ee_delta_action
 from studio.teleop.bridge import MasterSlaveBridge
+from studio.teleop.errors import TeleopError
 from studio.teleop.leader import Leader
 from studio.teleop.master import MasterFollower
 from studio.teleop.rates import MASTER_EVERY, POLICY_EVERY, STEP_NS, camera_due
 from studio.teleop.safe_follow import SafeFollower
 from studio.teleop.sink import TeleopSink, offer_frames, offer_slave_state
+from studio.teleop.slave import Slave
 
 log = logging.getLogger(__name__)
 
@@ -51,16 +54,27 @@ class TeleopSession:
         sensors: SensorRig | RenderThread | None = None,
         start_q: np.ndarray | None = None,
         leader: Leader | None = None,
+        slave: Slave | None = None,
     ):
         """`start_q`: the slave's joint set point to take over from (a policy rollout's, when an
         operator takes control mid-way); the master is placed there and the slave's commands
         continue from it, so neither jumps. Default: the home pose of a fresh world. `leader`:
         where the master's readings come from (studio.teleop.leader; default the simulator's
         IK master). The slave's commands start from its own set point either way, so a real
-        master away from it is reached at the bridge's velocity limits, never in a jump."""
+        master away from it is reached at the bridge's velocity limits, never in a jump.
+        `slave`: a real slave arm (studio.teleop.slave) that the master's readings go to, its
+        own states recorded and mirrored on the simulated slave; the master then starts where
+        the real slave is measured."""
         self.world = world
         self.sink = sink
         self.sensors = sensors
+        self.slave = slave
+        self._kinematics: PandaKinematics | None = None
+        if slave is not None:
+            if start_q is None:
+                start_q = slave.state().q
+            # the action labels come from the real arm's joints, not from its mirror's lag
+            self._kinematics = PandaKinematics.for_end_effector(world.scenario.end_effector)
         q0 = world.home_q if start_q is None else np.asarray(start_q, dtype=float)
         # the simulator's master; with a real leader it still holds the gripper command
         self.master = MasterFollower(end_effector(world.scenario.end_effector), q0)
@@ -80,6 +94,11 @@ class TeleopSession:
         """Put the CBF-QP filter between master and slave (from the slave's current reference)
         or take it out (the slave then follows the master's joints again, at its velocity
         limits)."""
+        if on and self.slave is not None:
+            raise TeleopError(
+                "a real slave runs the bench's safety filter in its own loop (bench file "
+                "[workcell]); the simulator's filter does not stand between them"
+            )
         if on and self.follower is None:
             self.follower = SafeFollower(self.world, self.bridge.q_cmd)
         elif not on:
@@ -90,6 +109,8 @@ class TeleopSession:
         return self.step_index * STEP_NS
 
     def T_base_slave_tcp(self) -> np.ndarray:
+        if self.slave is not None and self._kinematics is not None:
+            return np.asarray(self._kinematics.tcp_pose(self.slave.state().q))
         return self.world.T_base_slave_tcp()
 
     def set_target(self, T_base_tcp: np.ndarray, gripper_closed: bool | None = None) -> None:
@@ -97,6 +118,9 @@ class TeleopSession:
 
     def step(self) -> None:
         """Advance one 1 ms physics step through the whole pipeline."""
+        if self.slave is not None:
+            self._step_real_slave()
+            return
         t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
         if self.step_index % MASTER_EVERY == 0:
             q_master = self.leader.step()
@@ -125,7 +149,38 @@ class TeleopSession:
         if sink is not None:  # measured after the step: on the 1 kHz grid at t = (i + 1) ms
             offer_slave_state(sink, self.t_ns, world)
 
+    def _step_real_slave(self) -> None:
+        """One 1 ms tick with a real slave: the master's reading goes to it; its newest state is
+        recorded (on the session's 1 kHz grid) and set as the simulated slave's set point, so
+        the 3D view and the cameras' simulated views show where the real arm is."""
+        t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
+        slave = self.slave
+        assert slave is not None
+        if self.step_index % MASTER_EVERY == 0:
+            q_master = self.leader.step()
+            world.set_master(q_master, grip)
+            slave.push(q_master, grip)
+            self.counts["master"] += 1
+            if sink is not None:
+                sink.add_master_joints(t_ns, q_master, float(grip))
+        if self.step_index % POLICY_EVERY == 0:
+            self._label_action(t_ns)
+        if self.sensors is not None and camera_due(self.step_index):
+            self._render(t_ns)
+        arm = slave.state()
+        world.set_slave_command(arm.q, grip, qd_cmd=arm.dq)
+        self.counts["command"] += 1
+        if sink is not None:
+            sink.add_slave_command(t_ns, arm.q_d, float(grip))
+        world.step(1)
+        self.step_index += 1
+        self.counts["state"] += 1
+        if sink is not None:
+            sink.add_slave_state(self.t_ns, arm.q, arm.dq, arm.tau, arm.gripper_width_m)
+
     def gripper_width(self) -> float:
+        if self.slave is not None:
+            return self.slave.state().gripper_width_m
         return self.world.gripper_width()
 
     def _label_action(self, t_ns: int) -> None:

@@ -105,7 +105,9 @@ def test_the_studio_records_the_bench_cameras_on_the_standard_topics(tmp_path: P
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[arm]\nbackend = 'franka'\n", "not yet supported"),
+        ("[arm]\nbackend = 'franka'\n", "arm.ip = None; accepted: the slave Franka's"),
+        ("[arm]\nbackend = 'franka'\nip = '172.16.0.2'\n", "'franka' needs a [workcell]"),
+        ("[arm]\nhand = 1\n", "arm.hand = 1; accepted: true or false"),
         ("[arm]\nbackend = 'ur5'\n", "arm.backend = 'ur5'; accepted: sim, franka"),
         ("[master]\nbackend = 'franka'\n", "master.ip = None; accepted: the master Franka's"),
         ("[master]\nbackend = 'gello'\n", "master.backend = 'gello'; accepted: sim, franka"),
