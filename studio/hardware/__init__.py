@@ -5,9 +5,9 @@ RealSense RGB-D camera through pyrealsense2, and `rig` hands their frames to the
 same topics the simulator's sensors use; `bench` reads the bench file that says which backend
 fills each seam; `franka` and `franka_leader` hold the Franka slave's 1 kHz loop, the master's
 500 Hz reader and the hand; `safety` builds the safety filter on the bench file's `[workcell]`.
-`franka_leader.FrankaLeader` fills the session's master seam (studio.teleop.leader). Not yet: the
-slave's seam, through which `TeleopSession` and the rollout would command the real arm
-(docs/hardware.md).
+`franka_leader.FrankaLeader` fills the session's master seam (studio.teleop.leader) and
+`franka_slave.FrankaSlave` its slave seam (studio.teleop.slave). Not yet: the bench in `collect`
+and in the policy rollout (docs/hardware.md).
 """
 
 from studio.errors import StudioError

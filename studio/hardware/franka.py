@@ -10,9 +10,9 @@ line; so does a lost connection.
 
 The master read in guiding mode and the Franka Hand are `studio.hardware.franka_leader`'s. With the
 bench's safety filter (`studio.hardware.safety`), each master reading becomes the filter's safe
-reference before the bridge, as in the simulated session. Not yet: the seams through which
-`TeleopSession` and the rollout would drive these (docs/hardware.md). None of this has run against a
-robot here: the loop's logic is tested on RobotState-shaped inputs, the connection on an address
+reference before the bridge, as in the simulated session. `franka_slave.FrankaSlave` runs this
+loop behind the session's slave seam. None of this has run against a robot here: the loop's
+logic is tested on RobotState-shaped inputs and a stand-in arm, the connection on an address
 with no robot behind it.
 """
 

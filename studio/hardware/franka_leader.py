@@ -14,8 +14,8 @@ dropped. Closing is a grasp to width 0 with tolerances that accept any object be
 fingers; a grasp that finds nothing is logged, not raised.
 
 `FrankaLeader` puts the master behind the session's leader seam (studio.teleop.leader), so a real
-master drives the simulated slave (bench file `[master]`). Not yet: the slave and the hand behind
-the studio's arm seam (docs/hardware.md). Tested here against stand-ins with pylibfranka's method
+master drives the slave (bench file `[master]`); `franka_slave.FrankaSlave` drives the slave
+and its hand (bench file `[arm]`). Tested here against stand-ins with pylibfranka's method
 names and on an address with nothing behind it.
 """
 
