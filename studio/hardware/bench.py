@@ -150,8 +150,14 @@ def parse(text: str, path: Path | None = None) -> BenchConfig:
     return BenchConfig(path, arm, master, rgbd, thermal, cell)
 
 
-def _franka(table: str, m: dict[str, Any], backend: str, which: str) -> tuple[str | None, float]:
-    """(ip, connect timeout [s]) of a Franka table: an address for a franka backend."""
+def _franka(
+    table: str, m: Any, allowed: set[str], backends: tuple[str, ...], which: str
+) -> tuple[str, str | None, float]:
+    """(backend, ip, connect timeout [s]) of an arm's table: an address for a franka backend."""
+    if not isinstance(m, dict):
+        raise HardwareError(f"{table} = {m!r}; accepted: a [{table}] table")
+    keys(table, m, allowed)
+    backend = choice(f"{table}.backend", m.get("backend", "sim"), backends)
     ip = m.get("ip")
     if backend == "franka" and (not isinstance(ip, str) or not ip.strip()):
         raise HardwareError(
@@ -162,15 +168,11 @@ def _franka(table: str, m: dict[str, Any], backend: str, which: str) -> tuple[st
         raise HardwareError(
             f"{table}.connect_timeout_s = {timeout!r}; accepted: a number of seconds in (0, 60]"
         )
-    return (None if ip is None else str(ip)), float(timeout)
+    return backend, (None if ip is None else str(ip)), float(timeout)
 
 
 def _arm(m: Any) -> ArmSpec:
-    if not isinstance(m, dict):
-        raise HardwareError(f"arm = {m!r}; accepted: an [arm] table")
-    keys("arm", m, _ARM_KEYS)
-    backend = choice("arm.backend", m.get("backend", "sim"), ARM_BACKENDS)
-    ip, timeout = _franka("arm", m, backend, "slave")
+    backend, ip, timeout = _franka("arm", m, _ARM_KEYS, ARM_BACKENDS, "slave")
     hand = m.get("hand", True)
     if not isinstance(hand, bool):
         raise HardwareError(f"arm.hand = {hand!r}; accepted: true or false")
@@ -178,17 +180,9 @@ def _arm(m: Any) -> ArmSpec:
 
 
 def _master(m: Any) -> MasterSpec:
-    if not isinstance(m, dict):
-        raise HardwareError(f"master = {m!r}; accepted: a [master] table")
-    keys("master", m, _MASTER_KEYS)
-    backend = choice("master.backend", m.get("backend", "sim"), MASTER_BACKENDS)
-    ip, timeout = _franka("master", m, backend, "master")
-    return MasterSpec(
-        backend=backend,
-        ip=ip,
-        rate_hz=whole("master.rate_hz", m.get("rate_hz", 500), 100, 1000),
-        connect_timeout_s=timeout,
-    )
+    backend, ip, timeout = _franka("master", m, _MASTER_KEYS, MASTER_BACKENDS, "master")
+    rate_hz = whole("master.rate_hz", m.get("rate_hz", 500), 100, 1000)
+    return MasterSpec(backend=backend, ip=ip, rate_hz=rate_hz, connect_timeout_s=timeout)
 
 
 def load(path: str | Path) -> BenchConfig:
