@@ -34,6 +34,7 @@ DRAWN = "(drawn by seed)"
 JOG_STEP_MM = (1, 50)  # accepted jog steps [mm]
 JOG_STEP_DEFAULT_MM = 10
 JOG_TURN_DEG = (1, 45)  # accepted turns per Shift+key [deg]
+JOG_TURN_DEFAULT_DEG = 5
 LEGEND_EVERY_S = 0.5
 PANES = (("rgb", "RGB"), ("thermal", "Thermal (Iron)"), ("depth", "Depth (Turbo, 0-5 m)"))
 # The gizmo sits on the slave's target ghost: the master's target in its base frame is the
@@ -82,7 +83,9 @@ class TeleopTab:
             )
             self.jog_step = self._number("Jog step [mm]", JOG_STEP_DEFAULT_MM, JOG_STEP_MM, keys)
             turns = "Shift + I/K, J/L, U/O: turn the tool about world x, y, z"
-            self.jog_turn = self._number("Jog turn [deg]", 5, JOG_TURN_DEG, turns)
+            self.jog_turn = self._number(
+                "Jog turn [deg]", JOG_TURN_DEFAULT_DEG, JOG_TURN_DEG, turns
+            )
             self.keys_md = gui.add_markdown(KEYS_MD)
             self.clutch = gui.add_button(
                 "Clutch: engaged (C)",

@@ -6,9 +6,10 @@ In the browser, a press reaches the server one round trip after the last; the in
 stand for that latency, in simulated time. So the figures say whether a task fails because of
 the plan or because of how fast its keys arrive: success and the episode's simulated length
 over the expert's, per task and per interval, on the same seeded layouts as teleop-ui. A jog
-key moves the master's target by the jog step in world axes, as `StudioState.request_jog` does;
-with Shift, it turns the target about that axis by the default jog turn (5 degrees). G toggles
-the gripper.
+key moves the master's target by the jog step in world axes, through the master base's pose in
+the world as the studio's physics thread applies `StudioState.request_jog`; with Shift, it
+turns the target about that world axis by the Teleop tab's default jog turn. G toggles the
+gripper.
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from studio.app.keyboard import JOG_KEYS, JOG_STEPS_MM
+from studio.app.teleop_tab import JOG_TURN_DEFAULT_DEG
 from studio.bench.teleop_ui import SEEDS, TASKS, Move, key_plan
 
 PRESS_INTERVALS_S = (0.05, 0.1, 0.2, 0.3)  # simulated seconds from one press to the next
-TURN_DEG = 5.0  # the Teleop tab's default jog turn
 SETTLE_BEFORE_S = 1.0  # the objects settle after a reset, as the page's person waits
 
 
@@ -32,7 +33,8 @@ def play(world: Any, moves: list[Move], press_s: float) -> float:
 
     session = TeleopSession(world)
     session.run(SETTLE_BEFORE_S)
-    T = session.master.T_base_target.copy()
+    T_world_base = world.T_world_body(world.master.base_body)
+    T = T_world_base @ session.master.T_base_target  # the target in world axes
     step_mm, gripper, t0 = 1, False, session.t_ns
     for m in moves:
         if m.key in JOG_STEPS_MM:
@@ -40,18 +42,18 @@ def play(world: Any, moves: list[Move], press_s: float) -> float:
             continue
         if m.key == "G":
             gripper = not gripper
-            session.set_target(T, gripper)
+            session.set_target(np.linalg.solve(T_world_base, T), gripper)
         else:
             turn = m.key.startswith("Shift+")
             axis, sign, _ = JOG_KEYS[m.key.removeprefix("Shift+")]
             for _ in range(m.presses):
                 if turn:  # about the target's own point, in world axes
                     w = np.zeros(3)
-                    w[axis] = sign * np.deg2rad(TURN_DEG)
+                    w[axis] = sign * np.deg2rad(JOG_TURN_DEFAULT_DEG)
                     T[:3, :3] = Rotation.from_rotvec(w).as_matrix() @ T[:3, :3]
                 else:
                     T[axis, 3] += sign * step_mm * 1e-3
-                session.set_target(T, None)
+                session.set_target(np.linalg.solve(T_world_base, T), None)
                 session.run(press_s)
         session.run(m.settle_s)
     return (session.t_ns - t0) * 1e-9
