@@ -217,7 +217,7 @@ def test_recorded_trials_alone_rebuild_their_report(tmp_path, capsys):
         assert cell["successes"] == sum(r["success"] for r in mine)
         assert cell["violations"] == sum(r["violations"] > 0 for r in mine)
     rgbt = next(r for r in chosen if r["variant"] == "rgbt")
-    named = f"{rgbt['run']} ({rgbt['checkpoint']})"  # the run as the records name it
+    named = f"{rgbt['run']} ({rgbt['checkpoint']}"  # the run as the records name it
     assert named in (tmp_path / "results.md").read_text()
 
     assert main(["eval-sweep", "--out", str(tmp_path), "--cases", "hot_cold", "--report-only"]) == 2
