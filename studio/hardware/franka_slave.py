@@ -52,11 +52,6 @@ class FrankaSlave:
         self.stats: LoopStats | None = None
         self._thread = threading.Thread(target=self._run, name="franka-slave", daemon=True)
 
-    @property
-    def q_start(self) -> np.ndarray:
-        """The measured joints the loop started from (where the session places its master)."""
-        return self._state.q.copy()
-
     def start(self, *, timeout_s: float = 2.0) -> FrankaSlave:
         """Start the 1 kHz loop; returns once it has read the robot, else one line."""
         self._thread.start()

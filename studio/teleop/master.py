@@ -115,8 +115,8 @@ class MasterFollower:
 
     def step(self) -> np.ndarray:
         """One 500 Hz IK step towards the target; returns the master's joint reading [rad].
-        Once the arm rests on an unchanged target the solve is skipped: an idle bench then
-        spends nothing on IK, and the arm moves less than `SETTLED_RAD_S` x 2 ms by skipping."""
+        Once the arm rests on an unchanged target (`SETTLED_RAD_S`) the solve is skipped: an
+        idle bench then spends nothing on IK, and what is left unsolved adds up to ~2e-5 rad."""
         if self._settled:
             return self.q
         t0 = time.perf_counter()
