@@ -159,7 +159,7 @@ class PhysicsThread(threading.Thread):
             self.state.notify("Clutch open", "the inputs do not move the arm: press C to engage")
             self.state.master_target_version += 1  # the gizmo back on the held target
 
-    def _leader_lost(self) -> None:
+    def _say_arm_lost(self) -> None:
         """Say once in the page that a real master stopped answering (the slave holds), or that
         a real slave stopped (a reflex, a lost link: libfranka's recovery has stopped it)."""
         error = getattr(self.leader, "error", None)
@@ -263,7 +263,7 @@ class PhysicsThread(threading.Thread):
         now = time.perf_counter()
         if now - t < 0.5 and not force:
             return
-        self._leader_lost()
+        self._say_arm_lost()
         c = self.session.counts
         held = self.held.is_set()  # forced only as the hold begins: no rate to divide then
         master_hz = 0.0 if held else (c["master"] - masters) / (now - t)

@@ -24,7 +24,7 @@ import numpy as np
 
 from policy.safety.filter import SafetyFilter
 from studio.hardware import HardwareError
-from studio.hardware.franka import N_JOINTS, LoopStats, SlaveLoop, run_slave
+from studio.hardware.franka import SlaveLoop, run_slave
 from studio.hardware.franka_leader import FrankaHand
 from studio.teleop.slave import SlaveState
 
@@ -32,8 +32,7 @@ logger = logging.getLogger(__name__)
 
 
 def _vector(state: Any, name: str) -> np.ndarray:
-    value = getattr(state, name, None)
-    return np.zeros(N_JOINTS) if value is None else np.asarray(value, dtype=float).copy()
+    return np.asarray(getattr(state, name), dtype=float).copy()
 
 
 class FrankaSlave:
@@ -49,7 +48,6 @@ class FrankaSlave:
         self._state = self._keep_state(first)
         self._gripper: bool | None = None
         self._error: str | None = None
-        self.stats: LoopStats | None = None
         self._thread = threading.Thread(target=self._run, name="franka-slave", daemon=True)
 
     def start(self, *, timeout_s: float = 2.0) -> FrankaSlave:
@@ -66,14 +64,12 @@ class FrankaSlave:
         return self
 
     def _keep_state(self, state: Any) -> SlaveState:
-        width = self.hand.last_width_m if self.hand is not None else 0.0
-        q = _vector(state, "q")
         return SlaveState(
-            q=q,
+            q=_vector(state, "q"),
             dq=_vector(state, "dq"),
             tau=_vector(state, "tau_J"),
-            q_d=_vector(state, "q_d") if getattr(state, "q_d", None) is not None else q.copy(),
-            gripper_width_m=width,
+            q_d=_vector(state, "q_d"),
+            gripper_width_m=self.hand.last_width_m if self.hand is not None else 0.0,
         )
 
     def _on_state(self, state: Any) -> None:  # the control thread, 1 kHz
@@ -83,7 +79,7 @@ class FrankaSlave:
 
     def _run(self) -> None:
         try:
-            self.stats = run_slave(self.robot, self.loop, on_state=self._on_state)
+            run_slave(self.robot, self.loop, on_state=self._on_state)  # its stats: loop.stats
         except HardwareError as e:
             self._error = str(e)
             logger.error("%s", e)

@@ -117,65 +117,47 @@ class TeleopSession:
         self.master.set_target(T_base_tcp, gripper_closed)
 
     def step(self) -> None:
-        """Advance one 1 ms physics step through the whole pipeline."""
-        if self.slave is not None:
-            self._step_real_slave()
-            return
+        """Advance one 1 ms physics step through the whole pipeline. With a real slave, the
+        master's readings go to it, and its newest state is recorded (on the session's 1 kHz
+        grid) and set as the simulated slave's set point, the real arm's mirror."""
         t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
+        slave, f = self.slave, self.follower  # no follower with a real slave (`set_filter`)
         if self.step_index % MASTER_EVERY == 0:
             q_master = self.leader.step()
             world.set_master(q_master, grip)
-            f = self.follower
-            self.bridge.push_reading(q_master if f is None else f.command(q_master))
+            if slave is not None:
+                slave.push(q_master, grip)
+            else:
+                self.bridge.push_reading(q_master if f is None else f.command(q_master))
             self.counts["master"] += 1
             if sink is not None:
                 sink.add_master_joints(t_ns, q_master, float(grip))
         if self.step_index % POLICY_EVERY == 0:
             self._label_action(t_ns)
-            if self.follower is not None:
-                self.follower.end_period(sink if self.step_index > 0 else None, t_ns)
+            if f is not None:
+                f.end_period(sink if self.step_index > 0 else None, t_ns)
         if self.sensors is not None and camera_due(self.step_index):
             self._render(t_ns)
-        q_cmd = self.bridge.next_command()
-        world.set_slave_command(q_cmd, grip, qd_cmd=self.bridge.qd_cmd)
+        if slave is None:
+            q_cmd = self.bridge.next_command()
+            world.set_slave_command(q_cmd, grip, qd_cmd=self.bridge.qd_cmd)
+        else:
+            arm = slave.state()
+            q_cmd = arm.q_d  # what the real slave's loop last commanded
+            world.set_slave_command(arm.q, grip, qd_cmd=arm.dq)
         self.counts["command"] += 1
         if sink is not None:
             sink.add_slave_command(t_ns, q_cmd, float(grip))
         world.step(1)
-        if self.follower is not None:
-            self.follower.after_physics_step()
+        if f is not None:
+            f.after_physics_step()
         self.step_index += 1
         self.counts["state"] += 1
-        if sink is not None:  # measured after the step: on the 1 kHz grid at t = (i + 1) ms
+        if sink is None:
+            return
+        if slave is None:  # measured after the step: on the 1 kHz grid at t = (i + 1) ms
             offer_slave_state(sink, self.t_ns, world)
-
-    def _step_real_slave(self) -> None:
-        """One 1 ms tick with a real slave: the master's reading goes to it; its newest state is
-        recorded (on the session's 1 kHz grid) and set as the simulated slave's set point, so
-        the 3D view and the cameras' simulated views show where the real arm is."""
-        t_ns, world, sink, grip = self.t_ns, self.world, self.sink, self.master.gripper_closed
-        slave = self.slave
-        assert slave is not None
-        if self.step_index % MASTER_EVERY == 0:
-            q_master = self.leader.step()
-            world.set_master(q_master, grip)
-            slave.push(q_master, grip)
-            self.counts["master"] += 1
-            if sink is not None:
-                sink.add_master_joints(t_ns, q_master, float(grip))
-        if self.step_index % POLICY_EVERY == 0:
-            self._label_action(t_ns)
-        if self.sensors is not None and camera_due(self.step_index):
-            self._render(t_ns)
-        arm = slave.state()
-        world.set_slave_command(arm.q, grip, qd_cmd=arm.dq)
-        self.counts["command"] += 1
-        if sink is not None:
-            sink.add_slave_command(t_ns, arm.q_d, float(grip))
-        world.step(1)
-        self.step_index += 1
-        self.counts["state"] += 1
-        if sink is not None:
+        else:
             sink.add_slave_state(self.t_ns, arm.q, arm.dq, arm.tau, arm.gripper_width_m)
 
     def gripper_width(self) -> float:

@@ -286,7 +286,8 @@ def test_playback_at_2x_moves_the_scrubber_twice_as_fast(
         page.get_by_role("option", name="2x", exact=True).click()
         page.wait_for_timeout(500)  # the speed reaches the server before the window starts
         b0, b1 = window(3.0)
-        at_1x, at_2x = _slope(received(), a0 + 0.3, a1), _slope(received(), b0 + 0.3, b1)
+        got = received()
+        at_1x, at_2x = _slope(got, a0 + 0.3, a1), _slope(got, b0 + 0.3, b1)
     finally:
         page.close()
     # the server paces playback by its clock, at most MAX_PLAY_STEP_S per tick: on a loaded

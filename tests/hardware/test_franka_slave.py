@@ -16,22 +16,19 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
 
-from policy.safety.panda import end_effector
 from policy.safety.workcells import HOME_Q
 from recorder import EpisodeReader, Recorder, topics
 from studio.hardware.bench import parse
 from studio.hardware.franka_slave import FrankaSlave
 from studio.hardware.safety import bench_filter
-from studio.sim.robot import add_panda
 from studio.sim.scene import World, WorldConfig
 from studio.teleop.episode import episode_meta
 from studio.teleop.session import TeleopSession
 
-from .test_bench_safety import BLOCK, BLOCK_CENTER, BLOCK_HALF
+from .test_bench_safety import BLOCK, _deepest, _oracle
 
 HOME = np.array(HOME_Q["hot_cold"])
 
@@ -41,7 +38,7 @@ class State:  # pylibfranka.RobotState has no Python constructor; the fields the
     q: np.ndarray
     dq: np.ndarray = field(default_factory=lambda: np.zeros(7))
     tau_J: np.ndarray = field(default_factory=lambda: np.zeros(7))  # noqa: N815 - libfranka
-    q_d: np.ndarray | None = None
+    q_d: np.ndarray = field(default_factory=lambda: np.zeros(7))
 
 
 class Arm:
@@ -54,7 +51,7 @@ class Arm:
         self.lock = threading.Lock()
 
     def read_once(self) -> State:
-        return State(self.q.copy())
+        return State(self.q.copy(), q_d=self.q.copy())
 
     def set_joint_impedance(self, stiffness: list[float]) -> None:
         assert len(stiffness) == 7
@@ -83,29 +80,6 @@ def _until(check, timeout_s: float = 10.0) -> None:  # type: ignore[no-untyped-d
     while not check():
         assert time.monotonic() < deadline
         time.sleep(0.01)
-
-
-def _block_distance(q: np.ndarray) -> float:
-    """MuJoCo's distance from the slave's collision geometry at `q` to the bench's block."""
-    spec = mujoco.MjSpec()  # the Panda the simulator builds, alone with the block
-    add_panda(
-        spec, prefix="slave/", pos=(0, 0, 0), end_effector=end_effector("gripper"), role="slave"
-    )
-    spec.worldbody.add_geom(
-        name="block", type=mujoco.mjtGeom.mjGEOM_BOX, size=BLOCK_HALF, pos=BLOCK_CENTER,
-        quat=(np.cos(np.radians(10)), 0, 0, np.sin(np.radians(10))),
-    )  # fmt: skip
-    m = spec.compile()
-    d = mujoco.MjData(m)
-    adr = [m.joint(f"slave/panda_joint{i}").qposadr[0] for i in range(1, 8)]
-    d.qpos[adr] = q
-    mujoco.mj_kinematics(m, d)
-    robot = [
-        g for g in range(m.ngeom)
-        if m.body(m.geom_bodyid[g]).name.startswith("slave/")
-        and (m.geom_contype[g] or m.geom_conaffinity[g])
-    ]  # fmt: skip
-    return min(mujoco.mj_geomDistance(m, d, g, m.geom("block").id, 0.05, None) for g in robot)
 
 
 def test_the_session_drives_the_real_slave_under_the_bench_filter_and_records_its_states(
@@ -140,7 +114,8 @@ def test_the_session_drives_the_real_slave_under_the_bench_filter_and_records_it
     gaps = [np.abs(measured - s).max(axis=1).min() for s in states[::50]]
     assert max(gaps) < 1e-12
     assert np.abs(states[-1] - HOME).max() > 0.05  # the arm did move
-    deepest = min(_block_distance(q) for q in measured[::5])
+    oracle = _oracle("gripper")  # MuJoCo's distance on the simulator's Panda, not the filter's
+    deepest = min(_deepest(oracle, q) for q in measured)
     assert deepest > -1e-3, f"the arm went {-deepest * 1e3:.2f} mm into the block"
     assert deepest < 0.03  # it came down to the block: the filter stopped it there
 
